@@ -1,0 +1,387 @@
+"""Running a battery for a set of controllers into a folder that survives interruption.
+
+The plan (:func:`plan`) numbers every run, controller by controller, test by test.
+Runs go in chunks through the sweep engine's machinery (validated scenarios,
+:func:`heli2dof.simulate`, part files written under a temporary name and moved into
+place, local worker processes or a Dask cluster); ``DIR/runs/`` holds
+``manifest.json`` (the plan's digest: battery, seed, controllers, package version)
+and one Parquet part per finished chunk, so a rerun of the same command skips the
+runs already on disk.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from heli2dof.benchmark.battery import Battery, merged, nominal_belief
+from heli2dof.benchmark.scores import failed_row, run_row
+from heli2dof.outputs import OutputError
+from heli2dof.scenario import Scenario, ScenarioError, parse_scenario, read_toml
+from heli2dof.sweeps.runner import write_table
+from heli2dof.sweeps.spec import with_values
+
+RUNS = "runs"
+MANIFEST = "manifest.json"
+TRAJECTORIES = "trajectories"
+CHUNK = 4
+"""Runs per task: small, so that two processes stay busy to the end."""
+
+BUILT_IN: dict[str, dict[str, Any]] = {
+    "lqr": {"pitch": "lqr", "yaw": "lqr"},
+    "ibs": {"pitch": "ibs", "yaw": "ibs"},
+    "aibs": {"pitch": "aibs", "yaw": "lqr"},
+    "pid": {"class": "pid"},
+    "smc": {"class": "smc"},
+    "sta": {"class": "sta"},
+    "mpc": {"class": "mpc"},
+    "mrac": {"class": "mrac"},
+}
+"""The built-in controllers, by benchmark name: Quanser's LQR+I, the paper's IBS and
+AIBS (AIBS pitch with LQR yaw, the paper's pairing) and the five baselines."""
+
+TRAJECTORY_COLUMNS = ("t_s", "pitch_deg", "yaw_deg", "pitch_ref_deg", "yaw_ref_deg",
+                      "v_pitch_V", "v_yaw_V")  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ControllerEntry:
+    """A controller under test: its label and its ``[controller]`` table."""
+
+    label: str
+    table: Mapping[str, Any]
+
+
+def _controller_file(path: Path) -> ControllerEntry:
+    from heli2dof.controllers.registry import canonical_name
+
+    data = read_toml(path)
+    where = f"{path.name}:"
+    unknown = [k for k in data if k != "controller"]
+    if unknown:
+        raise ScenarioError(f"{where} unknown key {unknown[0]} (a controller file holds "
+                            "only a [controller] table)")  # fmt: skip
+    table = data.get("controller")
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{where} controller must be a [controller] table")
+    for key in ("model", "model_mass_kg"):
+        if key in table:
+            raise ScenarioError(
+                f"{where} controller.{key}: the battery sets the controller's belief "
+                "(the nominal plant); remove it"
+            )
+    table = dict(table)
+    if isinstance(table.get("class"), str):
+        table["class"] = canonical_name(table["class"], path.resolve().parent)
+    try:
+        parse_scenario({"controller": table})
+    except ScenarioError as exc:
+        raise ScenarioError(f"{where} {exc}") from None
+    return ControllerEntry(label=path.stem, table=table)
+
+
+def controller_entries(names: Sequence[str]) -> list[ControllerEntry]:
+    """The controllers of the command line: built-in or registered names, or TOML files.
+
+    Raises
+    ------
+    ScenarioError
+        For an unknown name, a missing or bad file, or a label given twice.
+    """
+    from heli2dof.controllers.registry import registered_names
+
+    entries = []
+    for name in names or list(BUILT_IN):
+        if name in BUILT_IN:
+            entries.append(ControllerEntry(name, BUILT_IN[name]))
+        elif name.endswith(".toml") or Path(name).exists():
+            if not Path(name).is_file():
+                raise ScenarioError(f"controller {name}: no such file")
+            entries.append(_controller_file(Path(name)))
+        elif name in registered_names():
+            entries.append(ControllerEntry(name, {"class": name}))
+        else:
+            known = ", ".join([*BUILT_IN, *registered_names()])
+            raise ScenarioError(
+                f"controller {name!r}: not a built-in or registered controller ({known}) "
+                "nor a controller .toml file"
+            )
+        if [e.label for e in entries].count(entries[-1].label) > 1:
+            raise ScenarioError(f"controller {entries[-1].label!r} is given twice")
+    return entries
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run of the plan: where it belongs, its scenario and how it is scored."""
+
+    run: int
+    controller: str
+    test: str
+    point: int
+    size: float
+    draw: int
+    scenario: Scenario
+    settings: Mapping[str, float]
+    keep_trajectory: bool = False
+
+
+def plan(battery: Battery, controllers: Sequence[ControllerEntry]) -> list[Job]:
+    """Every run of ``battery`` for each controller, validated, numbered from 0.
+
+    Raises
+    ------
+    ScenarioError
+        For a run whose scenario is invalid with this controller (naming both).
+    """
+    jobs: list[Job] = []
+    scoring = battery.scoring
+    for entry in controllers:
+        for test in battery.tests:
+            table = merged(nominal_belief(test.scenario), entry.table)
+            base = merged(test.scenario, {"controller": table})
+            settings = {
+                "score_from_s": scoring.score_from_s,
+                "settle_from_s": test.settle_from_s,
+                "failure_pitch_rms_deg": test.failure_pitch_rms_deg,
+                "failure_yaw_rms_deg": test.failure_yaw_rms_deg,
+                "pitch_scale_deg": scoring.pitch_scale_deg,
+                "yaw_scale_deg": scoring.yaw_scale_deg,
+            }
+            for i, point in enumerate(test.points):
+                try:
+                    scenario = parse_scenario(with_values(base, point.values), name=test.name)
+                except ScenarioError as exc:
+                    raise ScenarioError(f"controller {entry.label}, test {test.name}: {exc}") from None
+                jobs.append(Job(
+                    run=len(jobs), controller=entry.label, test=test.name, point=i,
+                    size=point.size, draw=point.draw, scenario=scenario, settings=settings,
+                    keep_trajectory=test.kind == "single",
+                ))  # fmt: skip
+    return jobs
+
+
+def plan_digest(battery: Battery, controllers: Sequence[ControllerEntry], version: str) -> str:
+    """SHA-256 of what decides every run: the battery (with its seed), the controllers, the
+    package version."""
+    payload = {
+        "battery": battery.digest,
+        "controllers": [[c.label, c.table] for c in controllers],
+        "heli2dof": version,
+    }
+    return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def trajectory(result: Any) -> dict[str, np.ndarray]:
+    """The columns of :data:`TRAJECTORY_COLUMNS` (degrees, volts) of a run."""
+    deg = np.degrees
+    return {
+        "t_s": result.t,
+        "pitch_deg": deg(result.x[:, 0]),
+        "yaw_deg": deg(result.x[:, 2]),
+        "pitch_ref_deg": deg(result.references[:, 0, 0]),
+        "yaw_ref_deg": deg(result.references[:, 1, 0]),
+        "v_pitch_V": result.voltages[:, 0],
+        "v_yaw_V": result.voltages[:, 1],
+    }
+
+
+@dataclass
+class Outcome:
+    """What a run gives back: its row and, when kept, its trajectory."""
+
+    run: int
+    row: dict[str, Any]
+    trajectory: dict[str, np.ndarray] | None = field(default=None)
+
+
+def run_jobs(jobs: Sequence[Job]) -> list[Outcome]:
+    """Simulate and score a chunk of runs (what a worker process or a Dask task runs).
+
+    A controller that fails (:class:`~heli2dof.controllers.interface.ControllerError`)
+    makes its run a failed row that says why, not a failed benchmark.
+    """
+    from heli2dof.controllers.interface import ControllerError
+    from heli2dof.engine import simulate
+
+    out = []
+    for job in jobs:
+        try:
+            result = simulate(job.scenario)
+        except ControllerError as exc:
+            out.append(Outcome(job.run, failed_row(str(exc))))
+            continue
+        row = run_row(result, job.settings)
+        row["error"] = None
+        out.append(Outcome(job.run, row, trajectory(result) if job.keep_trajectory else None))
+    return out
+
+
+Backend = Callable[[list[list[Job]]], Iterator[list[Outcome]]]
+"""``backend(chunks)`` runs chunks of jobs and yields their outcomes as they finish."""
+
+
+def local_backend(workers: int) -> Backend:
+    """Chunks on ``workers`` local processes (one in this process when ``workers`` is 1)."""
+
+    def run(chunks: list[list[Job]]) -> Iterator[list[Outcome]]:
+        if workers <= 1 or len(chunks) <= 1:
+            for chunk in chunks:
+                yield run_jobs(chunk)
+            return
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+            futures = [pool.submit(run_jobs, chunk) for chunk in chunks]
+            for future in as_completed(futures):
+                yield future.result()
+
+    return run
+
+
+def dask_backend(scheduler: str | None = None, local_workers: int | None = None) -> Backend:
+    """Chunks as tasks of a Dask cluster (see :func:`heli2dof.sweeps.dask_backend.dask_backend`)."""
+    from heli2dof.sweeps.dask_backend import cluster_client
+
+    def run(chunks: list[list[Job]]) -> Iterator[list[Outcome]]:
+        if not chunks:
+            return
+        with cluster_client(scheduler, local_workers) as client:
+            import distributed
+
+            futures = [client.submit(run_jobs, chunk, pure=False) for chunk in chunks]
+            for future in distributed.as_completed(futures):
+                yield future.result()
+                future.release()
+
+    return run
+
+
+class RunStore:
+    """``DIR/runs``: the manifest, one part file per finished chunk, the trajectories.
+
+    Raises
+    ------
+    OutputError
+        When ``DIR`` holds another benchmark (another battery, seed, controller set or
+        package version), or cannot be written.
+    """
+
+    def __init__(self, out: Path, digest: str, n_runs: int) -> None:
+        self.folder = Path(out) / RUNS
+        manifest = self.folder / MANIFEST
+        if Path(out).exists() and not Path(out).is_dir():
+            raise OutputError(f"--out {out} exists and is not a folder")
+        if manifest.exists():
+            try:
+                old = json.loads(manifest.read_text(encoding="utf-8"))
+            except (OSError, ValueError) as exc:
+                raise OutputError(f"--out {out}: unreadable {RUNS}/{MANIFEST} ({exc})") from None
+            if old.get("digest") != digest:
+                raise OutputError(
+                    f"--out {out} holds another benchmark (battery, seed, controllers or "
+                    "heli2dof version differ); use a new folder"
+                )
+        try:
+            (self.folder / TRAJECTORIES).mkdir(parents=True, exist_ok=True)
+            if not manifest.exists():
+                tmp = manifest.with_name(f".{MANIFEST}.{os.getpid()}.tmp")
+                tmp.write_text(json.dumps({"digest": digest, "runs": n_runs}) + "\n")
+                os.replace(tmp, manifest)
+            for stale in self.folder.rglob(".*.tmp"):
+                stale.unlink()  # left by a killed run
+        except OSError as exc:
+            raise OutputError(f"--out {out}: cannot write there ({exc.strerror})") from None
+
+    def _parts(self) -> list[Path]:
+        return sorted(self.folder.glob("part-*.parquet"))
+
+    def done_runs(self) -> set[int]:
+        """Runs whose rows are on disk."""
+        done: set[int] = set()
+        for part in self._parts():
+            done.update(pq.read_table(part, columns=["run"]).column("run").to_pylist())
+        return done
+
+    def write(self, outcomes: Sequence[Outcome]) -> None:
+        """Write a finished chunk: its trajectories, then its part file (the commit)."""
+        for o in outcomes:
+            if o.trajectory is not None:
+                write_table(pa.table(o.trajectory),
+                            self.folder / TRAJECTORIES / f"run-{o.run:06d}.parquet")  # fmt: skip
+        rows = [{"run": o.run, **o.row} for o in outcomes]
+        table = pa.Table.from_pylist(rows, schema=_row_schema())
+        write_table(table, self.folder / f"part-{min(o.run for o in outcomes):07d}.parquet")
+
+    def rows(self) -> dict[int, dict[str, Any]]:
+        """Every stored row, by run."""
+        out: dict[int, dict[str, Any]] = {}
+        for part in self._parts():
+            for row in pq.read_table(part).to_pylist():
+                out[row["run"]] = row
+        return out
+
+    def trajectory(self, run: int) -> dict[str, np.ndarray] | None:
+        """A kept trajectory's columns, or None."""
+        path = self.folder / TRAJECTORIES / f"run-{run:06d}.parquet"
+        if not path.exists():
+            return None
+        table = pq.read_table(path)
+        return {name: table.column(name).to_numpy() for name in table.column_names}
+
+
+def _row_schema() -> pa.Schema:
+    from heli2dof.benchmark.scores import METRIC_COLUMNS
+
+    fields = [pa.field("run", pa.int64())]
+    fields += [pa.field(name, pa.float64()) for name in METRIC_COLUMNS]
+    fields += [pa.field("diverged", pa.bool_()), pa.field("failed", pa.bool_()),
+               pa.field("score", pa.float64()), pa.field("error", pa.string())]  # fmt: skip
+    return pa.schema(fields)
+
+
+def chunked(jobs: Sequence[Job], size: int = CHUNK) -> list[list[Job]]:
+    """Chunks of jobs of like cost (costliest first: samples per run, descending)."""
+    ordered = sorted(jobs, key=lambda j: (-j.scenario.n_samples, j.run))
+    return [list(ordered[i : i + size]) for i in range(0, len(ordered), size)]
+
+
+def run_benchmark(
+    jobs: Sequence[Job],
+    store: RunStore,
+    backend: Backend,
+    on_start: Callable[[int, int], None] | None = None,
+    on_chunk: Callable[[int], None] | None = None,
+) -> dict[int, dict[str, Any]]:
+    """Run the jobs not yet in ``store``; return every run's row by run."""
+    done = store.done_runs()
+    pending = [j for j in jobs if j.run not in done]
+    if on_start:
+        on_start(len(jobs), len(jobs) - len(pending))
+    for outcomes in backend(chunked(pending)):
+        store.write(outcomes)
+        if on_chunk:
+            on_chunk(len(outcomes))
+    rows = store.rows()
+    if sorted(rows) != [j.run for j in jobs]:
+        raise OutputError(f"{store.folder}: the part files do not hold every run once")
+    return rows
+
+
+def iter_rows(jobs: Iterable[Job], rows: Mapping[int, Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Each job's identity joined with its stored row, in run order."""
+    return [
+        {"run": j.run, "controller": j.controller, "test": j.test, "point": j.point,
+         "size": j.size, "draw": j.draw, "seed": j.scenario.sensor.seed,
+         **{k: v for k, v in rows[j.run].items() if k != "run"}}
+        for j in jobs
+    ]  # fmt: skip
