@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from heli2dof.scenario import ScenarioError
 
 COMMAND_MODULES: tuple[str, ...] = (
+    "heli2dof.controllers.cli",
     "heli2dof.boards.cli",
     "heli2dof.sweeps.cli",
     "heli2dof.experiments.paper",

@@ -137,6 +137,11 @@ YAW_LAWS = ("lqr", "ibs", "open_loop")
 class ControllerSpec:
     """Which law runs each axis, and the controller's model and gains.
 
+    With ``class_name`` set (``[controller] class`` in the file, resolved by
+    :mod:`heli2dof.controllers.registry`; a file path is made absolute), that class
+    runs instead, built with the keyword arguments ``options``; ``pitch`` and ``yaw``
+    are then empty and the law tables unused.
+
     The controller's model of the plant is the initial ``[plant]`` table with the
     mass ``model_mass_kg`` and any parameter named in ``model`` (the
     ``[controller.model]`` table) replaced: pin the belief there to ask how a
@@ -153,6 +158,13 @@ class ControllerSpec:
     adaptation: AdaptationSpec = AdaptationSpec()
     lqr: LqrSpec = LqrSpec()
     open_loop: OpenLoopSpec = OpenLoopSpec()
+    class_name: str = ""
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def is_class(self) -> bool:
+        """Whether a controller class (``[controller] class``) runs instead of the built-in laws."""
+        return bool(self.class_name)
 
     def belief(self, plant: PlantParams) -> PlantParams:
         """The controller's model of ``plant``: ``model`` overrides, mass ``model_mass_kg``."""
@@ -402,11 +414,42 @@ def _parse_vector(value: Any, key: str, length: int, rule) -> tuple[float, ...]:
     return tuple(_rule(rule, _number(v, f"{key}[{i}]"), f"{key}[{i}]") for i, v in enumerate(value))
 
 
-def _parse_controller(table: Any) -> ControllerSpec:
+_CLASS_KEYS = ("class", "options", "model", "model_mass_kg")
+"""The ``[controller]`` keys that go with ``class``."""
+
+
+def _parse_controller_class(table: dict[str, Any], folder: Path | None) -> dict[str, Any]:
+    from heli2dof.controllers.registry import canonical_name, resolve
+
+    for key in table:
+        if key not in _CLASS_KEYS:
+            raise ScenarioError(
+                f"controller.class and controller.{key} cannot be used together "
+                "(the built-in laws' keys do not apply to a controller class)"
+            )
+    name = canonical_name(_string(table["class"], "controller.class"), folder)
+    cls = resolve(name)
+    for method in ("reset", "step"):
+        if not callable(getattr(cls, method, None)):
+            raise ScenarioError(
+                f"controller.class = {table['class']!r}: {name} has no {method}() method"
+            )
+    options = dict(_table(table.get("options", {}), "controller.options"))
+    return {"class_name": name, "options": options, "pitch": "", "yaw": ""}
+
+
+def _parse_controller(table: Any, folder: Path | None = None) -> ControllerSpec:
     table = dict(_table(table, "controller"))
-    allowed = {f.name for f in dataclasses.fields(ControllerSpec)} - {"backstepping_yaw"}
+    allowed = {f.name for f in dataclasses.fields(ControllerSpec)} - {
+        "backstepping_yaw",
+        "class_name",
+    } | {"class"}
     _check_keys(table, allowed, "controller.")
     kw: dict[str, Any] = {}
+    if "class" in table:
+        kw = _parse_controller_class(table, folder)
+    elif "options" in table:
+        raise ScenarioError("controller.options needs controller.class")
     if "pitch" in table:
         kw["pitch"] = _string(table["pitch"], "controller.pitch", PITCH_LAWS)
     if "yaw" in table:
@@ -503,7 +546,9 @@ def _parse_sensor(table: Any) -> SensorSpec:
     return SensorSpec(**kw)
 
 
-def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
+def parse_scenario(
+    data: Mapping[str, Any], name: str = "scenario", folder: str | Path | None = None
+) -> Scenario:
     """Validate a scenario given as a (TOML-shaped) mapping.
 
     Parameters
@@ -512,6 +557,9 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
         The parsed TOML document.
     name : str
         Name used when the document has no ``name`` key (usually the file's stem).
+    folder : str or Path, optional
+        The scenario file's folder: a relative ``controller.class`` file is found
+        there (default: the working directory).
 
     Raises
     ------
@@ -534,7 +582,8 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     _check_keys(ref, ("pitch", "yaw"), "reference.")
     kw["reference_pitch"] = _parse_reference(ref.get("pitch", {}), "reference.pitch")
     kw["reference_yaw"] = _parse_reference(ref.get("yaw", {}), "reference.yaw")
-    kw["controller"] = _parse_controller(data.get("controller", {}))
+    folder = None if folder is None else Path(folder)
+    kw["controller"] = _parse_controller(data.get("controller", {}), folder)
     kw["sensor"] = _parse_sensor(data.get("sensor", {}))
     scenario = Scenario(**kw)
 
@@ -615,4 +664,4 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ScenarioError(
             f"{given}: no such file or shipped scenario ('heli2dof scenarios' lists them)"
         )
-    return parse_scenario(read_toml(path), name=path.stem)
+    return parse_scenario(read_toml(path), name=path.stem, folder=path.resolve().parent)

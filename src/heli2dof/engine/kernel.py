@@ -114,6 +114,94 @@ def hold_voltages(
 
 
 @compiled
+def run_samples(
+    k0: int,
+    k1: int,
+    x: np.ndarray,
+    substeps: int,
+    h: float,
+    param_rows: np.ndarray,
+    param_start: np.ndarray,
+    dist_start: np.ndarray,
+    dist_end: np.ndarray,
+    dist_torque: np.ndarray,
+    refs: np.ndarray,
+    laws: np.ndarray,
+    cfg: np.ndarray,
+    gain: np.ndarray,
+    model: np.ndarray,
+    cstate: np.ndarray,
+    sensor_cfg: np.ndarray,
+    sensor_state: np.ndarray,
+    noise: np.ndarray,
+    out_x: np.ndarray,
+    out_v: np.ndarray,
+    out_mass: np.ndarray,
+    out_clipped: np.ndarray,
+) -> tuple[int, int]:
+    """Run the closed loop over samples ``k0 .. k1-1`` from the given state, writing rows.
+
+    The steppable loop: plant, controller and sensor state go in and come back out,
+    so a run can be split into any pieces (one sample at a time, say) with the same
+    result bit for bit as one call over all samples.
+
+    Parameters
+    ----------
+    k0, k1 : int
+        First sample and one past the last (``0 <= k0 <= k1 <= refs.shape[0]``).
+    x : ndarray, shape (4,)
+        True state at ``t_{k0}`` (rad, rad/s); overwritten with the state at the
+        sample where the call stopped.
+    substeps, h : int, float
+        RK4 steps per sample and their length (s).
+    param_rows, param_start : ndarray, shapes (S, N_PARAMS) and (S,)
+        True parameter vectors and the first RK4 step index of each (``param_start[0] == 0``).
+    dist_start, dist_end, dist_torque : ndarray, shapes (D,), (D,), (D, 2)
+        Disturbances active on RK4 steps ``[start, end)`` with pitch and yaw torques (N m).
+    refs : ndarray, shape (N, 2, 3)
+        Pitch and yaw ``(r, r', r'')`` at each sample.
+    laws, cfg, gain, model, cstate : ndarray
+        Controller arrays (:mod:`heli2dof.controllers.layout`); ``cstate`` is updated.
+    sensor_cfg, sensor_state, noise : ndarray
+        Sensor arrays (:func:`heli2dof.sensors.sensor_arrays`); ``sensor_state`` is updated.
+    out_x, out_v, out_mass, out_clipped : ndarray, shapes (N, 4), (N, 2), (N, 2), (N, 2)
+        Row ``k`` is written at sample ``k``: true state at ``t_k``, held voltages,
+        ``[mass_hat, mass_true]`` and whether each voltage was clipped.
+
+    Returns
+    -------
+    (k_end, diverged_step)
+        One past the last sample written (``k1`` unless the state diverged), and the
+        RK4 step index (counted from 1) after which the state diverged, or -1.
+    """
+    xt = (x[0], x[1], x[2], x[3])
+    seg = 0
+    for k in range(k0, k1):
+        i0 = k * substeps
+        while seg + 1 < param_start.size and param_start[seg + 1] <= i0:
+            seg += 1
+        p = param_rows[seg]
+        xm = measure(sensor_cfg, sensor_state, xt, noise[k, 0], noise[k, 1], k == 0)
+        out_mass[k, 0] = cstate[MASS_HAT]
+        vp, vy, cp, cy = control_step(
+            laws, cfg, gain, model, cstate, xm, refs[k], p[V_PITCH_MAX], p[V_YAW_MAX]
+        )
+        out_x[k, 0], out_x[k, 1], out_x[k, 2], out_x[k, 3] = xt
+        out_v[k, 0], out_v[k, 1] = vp, vy
+        out_mass[k, 1] = p[MASS]
+        out_clipped[k, 0], out_clipped[k, 1] = cp, cy
+        xt, i_end, diverged = hold_voltages(
+            xt, i0, i0 + substeps, vp, vy, h,
+            param_rows, param_start, dist_start, dist_end, dist_torque,
+        )  # fmt: skip
+        if diverged:
+            x[0], x[1], x[2], x[3] = xt
+            return k + 1, i_end
+    x[0], x[1], x[2], x[3] = xt
+    return k1, -1
+
+
+@compiled
 def run_closed_loop(
     x0: np.ndarray,
     substeps: int,
@@ -137,55 +225,81 @@ def run_closed_loop(
     out_mass: np.ndarray,
     out_clipped: np.ndarray,
 ) -> tuple[int, int]:
-    """Run the closed loop for ``refs.shape[0]`` samples, writing the ``out_*`` arrays.
+    """A whole run from ``x0`` (not changed): :func:`run_samples` over every sample.
 
-    Parameters
-    ----------
-    x0 : ndarray, shape (4,)
-        Initial state (rad, rad/s).
-    substeps, h : int, float
-        RK4 steps per sample and their length (s).
-    param_rows, param_start : ndarray, shapes (S, N_PARAMS) and (S,)
-        True parameter vectors and the first RK4 step index of each (``param_start[0] == 0``).
-    dist_start, dist_end, dist_torque : ndarray, shapes (D,), (D,), (D, 2)
-        Disturbances active on RK4 steps ``[start, end)`` with pitch and yaw torques (N m).
-    refs : ndarray, shape (N, 2, 3)
-        Pitch and yaw ``(r, r', r'')`` at each sample.
-    laws, cfg, gain, model, cstate : ndarray
-        Controller arrays (:mod:`heli2dof.controllers.layout`); ``cstate`` is updated.
-    sensor_cfg, sensor_state, noise : ndarray
-        Sensor arrays (:func:`heli2dof.sensors.sensor_arrays`); ``sensor_state`` is updated.
-    out_x, out_v, out_mass, out_clipped : ndarray, shapes (N, 4), (N, 2), (N, 2), (N, 2)
-        Written per sample: true state at ``t_k``, held voltages, ``[mass_hat, mass_true]``
-        and whether each voltage was clipped.
-
-    Returns
-    -------
-    (n_rows, diverged_step)
-        Samples written, and the RK4 step index (counted from 1) after which the
-        state diverged, or -1.
+    Returns ``(n_rows, diverged_step)``: samples written, and the RK4 step index
+    (counted from 1) after which the state diverged, or -1.
     """
-    n = refs.shape[0]
-    x = (x0[0], x0[1], x0[2], x0[3])
+    x = x0.copy()
+    return run_samples(
+        0, refs.shape[0], x, substeps, h, param_rows, param_start, dist_start, dist_end,
+        dist_torque, refs, laws, cfg, gain, model, cstate, sensor_cfg, sensor_state, noise,
+        out_x, out_v, out_mass, out_clipped,
+    )  # fmt: skip
+
+
+@compiled
+def measure_into(
+    k: int,
+    x: np.ndarray,
+    sensor_cfg: np.ndarray,
+    sensor_state: np.ndarray,
+    noise: np.ndarray,
+    y: np.ndarray,
+) -> None:
+    """Write the measurement of the true state ``x`` at sample ``k`` into ``y`` (shape (4,))."""
+    xt = (x[0], x[1], x[2], x[3])
+    y[0], y[1], y[2], y[3] = measure(sensor_cfg, sensor_state, xt, noise[k, 0], noise[k, 1], k == 0)
+
+
+@compiled
+def hold_sample(
+    k: int,
+    x: np.ndarray,
+    vp: float,
+    vy: float,
+    cp: bool,
+    cy: bool,
+    mass_hat: float,
+    substeps: int,
+    h: float,
+    param_rows: np.ndarray,
+    param_start: np.ndarray,
+    dist_start: np.ndarray,
+    dist_end: np.ndarray,
+    dist_torque: np.ndarray,
+    sensor_cfg: np.ndarray,
+    sensor_state: np.ndarray,
+    noise: np.ndarray,
+    y: np.ndarray,
+    out_x: np.ndarray,
+    out_v: np.ndarray,
+    out_mass: np.ndarray,
+    out_clipped: np.ndarray,
+) -> int:
+    """The plant's half of sample ``k`` for a controller outside the compiled loop.
+
+    Writes row ``k`` (as :func:`run_samples` does) with the clipped voltages ``vp``,
+    ``vy`` (V), holds them over the sample, leaves the state at ``t_{k+1}`` in ``x``
+    and, when there is a next sample, its measurement in ``y``. Returns the RK4 step
+    index (counted from 1) after which the state diverged, or -1.
+    """
+    i0 = k * substeps
     seg = 0
-    for k in range(n):
-        i0 = k * substeps
-        while seg + 1 < param_start.size and param_start[seg + 1] <= i0:
-            seg += 1
-        p = param_rows[seg]
-        xm = measure(sensor_cfg, sensor_state, x, noise[k, 0], noise[k, 1], k == 0)
-        out_mass[k, 0] = cstate[MASS_HAT]
-        vp, vy, cp, cy = control_step(
-            laws, cfg, gain, model, cstate, xm, refs[k], p[V_PITCH_MAX], p[V_YAW_MAX]
-        )
-        out_x[k, 0], out_x[k, 1], out_x[k, 2], out_x[k, 3] = x
-        out_v[k, 0], out_v[k, 1] = vp, vy
-        out_mass[k, 1] = p[MASS]
-        out_clipped[k, 0], out_clipped[k, 1] = cp, cy
-        x, i_end, diverged = hold_voltages(
-            x, i0, i0 + substeps, vp, vy, h,
-            param_rows, param_start, dist_start, dist_end, dist_torque,
-        )  # fmt: skip
-        if diverged:
-            return k + 1, i_end
-    return n, -1
+    while seg + 1 < param_start.size and param_start[seg + 1] <= i0:
+        seg += 1
+    xt = (x[0], x[1], x[2], x[3])
+    out_x[k, 0], out_x[k, 1], out_x[k, 2], out_x[k, 3] = xt
+    out_v[k, 0], out_v[k, 1] = vp, vy
+    out_mass[k, 0], out_mass[k, 1] = mass_hat, param_rows[seg, MASS]
+    out_clipped[k, 0], out_clipped[k, 1] = cp, cy
+    xt, i_end, diverged = hold_voltages(
+        xt, i0, i0 + substeps, vp, vy, h, param_rows, param_start, dist_start, dist_end,
+        dist_torque,
+    )  # fmt: skip
+    x[0], x[1], x[2], x[3] = xt
+    if diverged:
+        return i_end
+    if k + 1 < noise.shape[0]:
+        measure_into(k + 1, x, sensor_cfg, sensor_state, noise, y)
+    return -1

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import csv
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -59,6 +59,9 @@ class SimulationResult:
         Whether the run stopped on a non-finite state or a rate above 1000 rad/s.
     diverged_at_s : float or None
         When it did (end of the RK4 step that diverged, s).
+    signals : dict of str to ndarray, shape (n,)
+        A controller class's ``signals()`` at each sample (empty for the built-in
+        laws); ``trajectory.csv`` holds them as columns ``ctrl_<name>``.
     """
 
     scenario: Scenario
@@ -71,6 +74,7 @@ class SimulationResult:
     mass_true: np.ndarray
     diverged: bool
     diverged_at_s: float | None
+    signals: dict[str, np.ndarray] = field(default_factory=dict)
 
     @classmethod
     def from_kernel(
@@ -80,6 +84,7 @@ class SimulationResult:
         outputs: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
         n_rows: int,
         diverged_step: int,
+        signals: dict[str, np.ndarray] | None = None,
     ) -> SimulationResult:
         """Wrap the kernel's output arrays (the first ``n_rows`` samples)."""
         x, v, mass, clipped = (a[:n_rows] for a in outputs)
@@ -95,6 +100,7 @@ class SimulationResult:
             mass_true=_frozen(mass[:, 1]),
             diverged=diverged_step >= 0,
             diverged_at_s=diverged_step * scenario.step_s if diverged_step >= 0 else None,
+            signals={k: _frozen(v) for k, v in (signals or {}).items()},
         )
 
     @property
@@ -104,8 +110,13 @@ class SimulationResult:
 
         return run_metrics(self)
 
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """Names of the columns of :meth:`table`: :data:`CSV_COLUMNS`, then ``ctrl_<signal>``."""
+        return CSV_COLUMNS + tuple(f"ctrl_{name}" for name in self.signals)
+
     def table(self) -> np.ndarray:
-        """The trajectory as an ``(n, 11)`` array in the order of :data:`CSV_COLUMNS`."""
+        """The trajectory as an ``(n, len(columns))`` array in the order of :attr:`columns`."""
         return np.column_stack(
             [
                 self.t,
@@ -118,12 +129,13 @@ class SimulationResult:
                 self.voltages,
                 self.mass_hat,
                 self.mass_true,
+                *self.signals.values(),
             ]
         )
 
     def to_csv(self, path: str | Path) -> None:
-        """Write ``trajectory.csv`` (:data:`CSV_COLUMNS`; no estimate: empty ``mass_hat_kg``)."""
-        write_trajectory_csv(path, self.table())
+        """Write ``trajectory.csv`` (:attr:`columns`; no estimate: empty ``mass_hat_kg``)."""
+        write_trajectory_csv(path, self.table(), self.columns)
 
 
 def format_row(row: np.ndarray) -> list[str]:
@@ -131,9 +143,11 @@ def format_row(row: np.ndarray) -> list[str]:
     return ["" if np.isnan(v) else repr(float(v)) for v in row]
 
 
-def write_trajectory_csv(path: str | Path, rows: np.ndarray) -> None:
-    """Write rows in the order of :data:`CSV_COLUMNS` with a header."""
+def write_trajectory_csv(
+    path: str | Path, rows: np.ndarray, columns: tuple[str, ...] = CSV_COLUMNS
+) -> None:
+    """Write rows with a header of ``columns`` (by default :data:`CSV_COLUMNS`)."""
     with open(path, "w", newline="", encoding="utf-8") as fh:
         writer = csv.writer(fh)
-        writer.writerow(CSV_COLUMNS)
+        writer.writerow(columns)
         writer.writerows(format_row(r) for r in rows)

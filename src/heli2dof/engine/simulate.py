@@ -8,12 +8,14 @@ from typing import NamedTuple
 import numpy as np
 
 from heli2dof.controllers.pair import ControllerPair
-from heli2dof.engine.kernel import run_closed_loop
 from heli2dof.engine.result import SimulationResult
 from heli2dof.model.point_mass import add_point_mass
 from heli2dof.references import reference_samples
-from heli2dof.scenario import Scenario
+from heli2dof.scenario import ControllerSpec, Scenario
 from heli2dof.sensors import sensor_arrays
+
+PLACEHOLDER = ControllerSpec(pitch="open_loop", yaw="open_loop")
+"""The built-in arrays of a scenario whose controller is a class (never run)."""
 
 _INDEX_TOL = 1e-6
 """A time within this many RK4 steps below a step's start counts as that step."""
@@ -76,7 +78,10 @@ def kernel_inputs(scenario: Scenario) -> KernelInputs:
         ],
         axis=1,
     )
-    ctrl = ControllerPair(scenario.controller, scenario.plant, ts)
+    # a controller class runs outside the compiled laws: their arrays are then a
+    # placeholder (open loop) that no sample reads
+    spec = PLACEHOLDER if scenario.controller.is_class else scenario.controller
+    ctrl = ControllerPair(spec, scenario.plant, ts)
     s_cfg, s_state, noise = sensor_arrays(scenario.sensor, x0, ts, n)
     return KernelInputs(
         x0=x0,
@@ -116,8 +121,14 @@ def simulate(scenario: Scenario) -> SimulationResult:
     -------
     SimulationResult
         The immutable record of the run, with its metrics.
+
+    Raises
+    ------
+    ControllerError
+        When a controller class cannot be built or fails at a sample.
     """
-    inputs = kernel_inputs(scenario)
-    outputs = allocate_outputs(scenario.n_samples)
-    n_rows, div_step = run_closed_loop(*inputs, *outputs)
-    return SimulationResult.from_kernel(scenario, inputs.refs, outputs, n_rows, div_step)
+    from heli2dof.engine.loop import ClosedLoop  # the loop builds on this module
+
+    loop = ClosedLoop(scenario)
+    loop.run()
+    return loop.result()

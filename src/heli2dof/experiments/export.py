@@ -22,7 +22,6 @@ import numpy as np
 import scipy.io
 
 from heli2dof.engine import SimulationResult
-from heli2dof.engine.result import CSV_COLUMNS
 from heli2dof.experiments.catalog import controller_label
 from heli2dof.experiments.study import WARMUP_S, StudyOutcome
 from heli2dof.metrics import AXES, EVENT_WINDOW_S, event_times, window_metrics
@@ -123,7 +122,7 @@ def write_metrics_md(path: str | Path, rows: Sequence[Mapping[str, Any]], preamb
 
 
 def _run_struct(result: SimulationResult, scenario_toml: str) -> dict[str, Any]:
-    struct: dict[str, Any] = dict(zip(CSV_COLUMNS, result.table().T, strict=True))
+    struct: dict[str, Any] = dict(zip(result.columns, result.table().T, strict=True))
     struct["scenario_toml"] = scenario_toml
     struct["controller"] = controller_label(result.scenario.controller)
     struct["sample_time_s"] = result.scenario.sample_time_s

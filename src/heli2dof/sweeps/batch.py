@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
+from typing import Any
 
 import numba
 import numpy as np
 from numba import prange
 
+from heli2dof.controllers.interface import ControllerError
 from heli2dof.engine.kernel import run_closed_loop
 from heli2dof.engine.result import SimulationResult
 from heli2dof.engine.simulate import KernelInputs, allocate_outputs, kernel_inputs, simulate
@@ -124,7 +126,7 @@ def default_workers() -> int:
 
 
 def simulate_many(
-    scenarios: Sequence[Scenario], workers: int | None = None
+    scenarios: Sequence[Scenario], workers: int | None = None, keep_errors: bool = False
 ) -> list[SimulationResult]:
     """Simulate many scenarios on all local cores.
 
@@ -132,11 +134,15 @@ def simulate_many(
     ----------
     scenarios : sequence of Scenario
         Validated scenarios; they may differ in every respect (laws, durations,
-        sample times, parameter changes, disturbances).
+        sample times, parameter changes, disturbances, controller classes).
     workers : int, optional
         Threads of the compiled parallel loop; all local cores by default. With one
         (or one scenario) the runs go through :func:`heli2dof.simulate` in turn, which
-        is safe to call from many threads at once (a Dask worker's).
+        is safe to call from many threads at once (a Dask worker's). Scenarios with a
+        controller class (called from Python every sample) run in turn in this thread.
+    keep_errors : bool
+        Return the :class:`~heli2dof.controllers.interface.ControllerError` of a
+        controller class that fails in its run's place, instead of raising it.
 
     Returns
     -------
@@ -148,14 +154,27 @@ def simulate_many(
         isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
     ):
         raise ValueError(f"workers must be a positive whole number or None (got {workers!r})")
-    n_threads = min(workers or default_workers(), numba.config.NUMBA_NUM_THREADS, len(scenarios))
+    results: list[Any] = [None] * len(scenarios)
+    compiled = []
+    for i, s in enumerate(scenarios):
+        if s.controller.is_class:
+            try:
+                results[i] = simulate(s)
+            except ControllerError as exc:
+                if not keep_errors:
+                    raise
+                results[i] = exc
+        else:
+            compiled.append(i)
+    n_threads = min(workers or default_workers(), numba.config.NUMBA_NUM_THREADS, len(compiled))
     if n_threads <= 1:
-        return [simulate(s) for s in scenarios]
-    inputs = [kernel_inputs(s) for s in scenarios]
+        for i in compiled:
+            results[i] = simulate(scenarios[i])
+        return results
+    inputs = {i: kernel_inputs(scenarios[i]) for i in compiled}
     by_length: dict[int, list[int]] = {}
-    for i, inp in enumerate(inputs):
+    for i, inp in inputs.items():
         by_length.setdefault(inp.refs.shape[0], []).append(i)
-    results: list[SimulationResult | None] = [None] * len(scenarios)
     previous = numba.get_num_threads()
     numba.set_num_threads(n_threads)
     try:

@@ -19,7 +19,7 @@ import functools
 import json
 import os
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +27,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from heli2dof.engine.result import CSV_COLUMNS
+from heli2dof.engine.result import SimulationResult
 from heli2dof.outputs import OutputError
 from heli2dof.scenario import Scenario
 from heli2dof.sweeps import DEFAULT_CHUNK
@@ -51,14 +51,19 @@ class ChunkResult:
     metrics : list of dict
         Each run's metrics of ``metrics.json``, nested names joined by dots
         (:func:`~heli2dof.sweeps.spec.flatten_keys`).
-    trajectories : list of ndarray or None
-        Each run's trajectory table (columns of
-        :data:`~heli2dof.engine.result.CSV_COLUMNS`), when asked for.
+    trajectories : list of dict or None
+        Each run's trajectory columns by name
+        (:attr:`~heli2dof.engine.result.SimulationResult.columns`), when asked for
+        (``None`` for a failed run).
+    errors : list of str or None
+        Why each run failed (its controller class raised or returned a bad value), or
+        ``None``.
     """
 
     runs: list[int]
     metrics: list[dict[str, Any]]
-    trajectories: list[np.ndarray] | None
+    trajectories: list[dict[str, np.ndarray] | None] | None
+    errors: list[str | None] = field(default_factory=list)
 
 
 def run_chunk(
@@ -67,13 +72,42 @@ def run_chunk(
     trajectories: bool,
     workers: int | None = None,
 ) -> ChunkResult:
-    """Simulate one chunk (this is what a Dask task runs, with ``workers=1``)."""
-    results = simulate_many(scenarios, workers=workers)
+    """Simulate one chunk (this is what a Dask task runs, with ``workers=1``).
+
+    A run whose controller class fails has its error message in ``errors`` and no
+    metrics (``{}``) or trajectory (``None``).
+    """
+    results = simulate_many(scenarios, workers=workers, keep_errors=True)
+    metrics, tables, errors = [], [], []
+    for r in results:
+        failed = isinstance(r, Exception)
+        metrics.append({} if failed else flatten_keys(r.metrics))
+        tables.append(None if failed else dict(zip(r.columns, r.table().T, strict=True)))
+        errors.append(str(r) if failed else None)
     return ChunkResult(
         runs=list(runs),
-        metrics=[flatten_keys(r.metrics) for r in results],
-        trajectories=[r.table() for r in results] if trajectories else None,
+        metrics=metrics,
+        trajectories=tables if trajectories else None,
+        errors=errors,
     )
+
+
+@functools.cache
+def metric_columns() -> dict[str, pa.DataType]:
+    """The metric columns of a sweep's table and their types (the keys of ``metrics.json``).
+
+    Taken from the metrics of a one-sample result, so that a chunk whose runs all
+    failed has the same columns as any other.
+    """
+    from heli2dof.metrics import run_metrics
+
+    one = SimulationResult(
+        scenario=Scenario(), t=np.zeros(1), x=np.zeros((1, 4)), references=np.zeros((1, 2, 3)),
+        voltages=np.zeros((1, 2)), clipped=np.zeros((1, 2), bool), mass_hat=np.ones(1),
+        mass_true=np.ones(1), diverged=True, diverged_at_s=1.0,
+    )  # fmt: skip
+    types = {bool: pa.bool_(), int: pa.int64(), float: pa.float64()}
+    return {k: types[type(v)] for k, v in flatten_keys(run_metrics(one)).items()}
 
 
 def chunks(runs: Sequence[int], size: int) -> list[list[int]]:
@@ -185,15 +219,19 @@ class SweepFolder:
         for r in spec.random:
             columns[r.key] = pa.array([v[r.key] for v in values], pa.float64())
         columns["seed"] = pa.array([spec.run_seed(r) for r in result.runs], pa.int64())
-        for name in result.metrics[0]:
-            columns[name] = _column([m[name] for m in result.metrics])
+        errors = result.errors or [None] * len(result.runs)
+        columns["error"] = pa.array(errors, pa.string())
+        for name, type_ in metric_columns().items():
+            columns[name] = pa.array([m.get(name) for m in result.metrics], type_)
         return pa.table(columns)
 
     def write(self, result: ChunkResult) -> None:
         """Write a finished chunk: trajectories first, then its part file (the commit)."""
         if result.trajectories is not None:
-            for run, table in zip(result.runs, result.trajectories, strict=True):
-                traj = pa.table(dict(zip(CSV_COLUMNS, table.T, strict=True)))
+            for run, columns in zip(result.runs, result.trajectories, strict=True):
+                if columns is None:
+                    continue  # the run failed: its row says why
+                traj = pa.table(columns)
                 path = self.out / TRAJECTORIES / f"run-{run:06d}.parquet"
                 _write_atomic(path, lambda p, t=traj: pq.write_table(t, p))
         part = self.out / PARTS / f"part-{result.runs[0]:07d}.parquet"

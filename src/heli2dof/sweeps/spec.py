@@ -134,6 +134,10 @@ def _attribute(obj: Any, names: Sequence[str]) -> Any:
     """
     if not names:
         return obj
+    if isinstance(obj, Mapping):  # e.g. controller.options
+        if names[0] not in obj:
+            raise KeyError(".".join(names))
+        return _attribute(obj[names[0]], names[1:])
     for n in range(len(names), 0, -1):
         joined = "_".join(names[:n])
         for field in (joined, joined + "_"):
@@ -267,6 +271,8 @@ class SweepSpec:
     digest : str
         SHA-256 of the sweep and base definitions (canonical JSON): what a resumed
         sweep must match.
+    base_folder : Path, optional
+        The base scenario file's folder (where a relative ``controller.class`` file is).
     """
 
     base: dict[str, Any]
@@ -277,6 +283,7 @@ class SweepSpec:
     random: tuple[RandomKey, ...] = ()
     success_pitch_rms_deg: float = DEFAULT_SUCCESS_PITCH_RMS_DEG
     digest: str = ""
+    base_folder: Path | None = None
 
     @property
     def grid_shape(self) -> tuple[int, ...]:
@@ -309,7 +316,9 @@ class SweepSpec:
 
     def scenario(self, values: Mapping[str, Any], name: str | None = None) -> Scenario:
         """The base scenario with ``values`` set, validated."""
-        return parse_scenario(with_values(self.base, values), name=name or self.base_name)
+        return parse_scenario(
+            with_values(self.base, values), name=name or self.base_name, folder=self.base_folder
+        )
 
     def scenarios(self, runs: Iterable[int]) -> list[Scenario]:
         """The validated scenarios of ``runs``; a :class:`ScenarioError` names the run."""
@@ -439,7 +448,8 @@ def parse_sweep(
         raise ScenarioError("base is required (a shipped scenario name or a path)")
     base_path = resolve_base(data["base"], folder)
     base = read_toml(base_path)
-    base_scenario = parse_scenario(base, name=base_path.stem)
+    base_folder = base_path.resolve().parent
+    base_scenario = parse_scenario(base, name=base_path.stem, folder=base_folder)
     samples = count(data.get("samples", 1), "samples", 1)
     seed = count(data.get("seed", 0), "seed", 0)
     success = number(
@@ -466,6 +476,7 @@ def parse_sweep(
         random=random,
         success_pitch_rms_deg=success,
         digest=digest,
+        base_folder=base_folder,
     )
     for key, values in grid:
         for value in values:

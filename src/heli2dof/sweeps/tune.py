@@ -150,7 +150,7 @@ def parse_tune(data: Mapping[str, Any], folder: Path) -> TuneSpec:
     bounds_table = table.get("bounds")
     if not isinstance(bounds_table, dict) or not bounds_table:
         raise ScenarioError("tune.bounds must be a table of key = [low, high] (got none)")
-    base_scenario = parse_scenario(sweep.base, name=sweep.base_name)
+    base_scenario = parse_scenario(sweep.base, name=sweep.base_name, folder=sweep.base_folder)
     keys, bounds, base = [], [], []
     for key, value in flatten_keys(bounds_table).items():
         name = f"tune.bounds.{key}"

@@ -1,0 +1,246 @@
+"""The steppable closed loop: a scenario's run advanced to any sample, state in hand.
+
+:class:`ClosedLoop` holds everything a run carries from one sample to the next: the
+true plant state ``x`` at ``t_k``, the controller's state and the sensor's filter
+state. :meth:`ClosedLoop.run` advances it to any later sample, so a run can be
+taken in pieces (one sample at a time for an interactive front end or a learning
+environment) with the same result, bit for bit, as in one go.
+
+The built-in laws run inside the compiled loop
+(:func:`~heli2dof.engine.kernel.run_samples`). A controller class
+(:mod:`heli2dof.controllers.interface`) is called from Python once per sample;
+the plant's half of the sample is one compiled call
+(:func:`~heli2dof.engine.kernel.hold_sample`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from heli2dof.controllers.interface import (
+    ControllerContext,
+    ControllerError,
+    checked_signals,
+    checked_voltages,
+)
+from heli2dof.engine.kernel import hold_sample, measure_into, run_samples
+from heli2dof.engine.result import SimulationResult
+from heli2dof.engine.simulate import allocate_outputs, kernel_inputs
+from heli2dof.params import V_PITCH_MAX, V_YAW_MAX
+from heli2dof.scenario import Scenario
+
+
+def controller_label(scenario: Scenario) -> str:
+    """How messages name the scenario's controller: its class, or its two laws."""
+    c = scenario.controller
+    return c.class_name.rpartition("/")[2] if c.is_class else f"{c.pitch}/{c.yaw}"
+
+
+def controller_context(scenario: Scenario) -> ControllerContext:
+    """The :class:`ControllerContext` of ``scenario``'s controller."""
+    return ControllerContext(
+        sample_time_s=scenario.sample_time_s,
+        plant=scenario.controller_model,
+        v_pitch_max_V=scenario.plant.v_pitch_max_V,
+        v_yaw_max_V=scenario.plant.v_yaw_max_V,
+        options=dict(scenario.controller.options),
+    )
+
+
+def build_controller(scenario: Scenario) -> Any:
+    """A fresh, reset instance of ``scenario``'s controller class.
+
+    Raises
+    ------
+    ControllerError
+        When the class cannot be found, its constructor rejects the options, or its
+        ``reset`` raises.
+    """
+    from heli2dof.controllers.registry import resolve
+
+    spec = scenario.controller
+    cls = resolve(spec.class_name)
+    label = controller_label(scenario)
+    try:
+        controller = cls(**spec.options)
+    except Exception as exc:
+        raise ControllerError(
+            f"controller {label}: the constructor rejected controller.options "
+            f"({type(exc).__name__}: {exc})"
+        ) from None
+    try:
+        controller.reset(controller_context(scenario))
+    except Exception as exc:
+        raise ControllerError(
+            f"controller {label}: reset raised {type(exc).__name__}: {exc}"
+        ) from None
+    return controller
+
+
+def voltage_limits(
+    scenario: Scenario, param_rows: np.ndarray, param_start: np.ndarray
+) -> np.ndarray:
+    """The amplifier limits (V) in force at each sample, shape (N, 2)."""
+    steps = np.arange(scenario.n_samples) * scenario.substeps
+    seg = np.searchsorted(param_start, steps, side="right") - 1
+    return np.ascontiguousarray(param_rows[seg][:, [V_PITCH_MAX, V_YAW_MAX]])
+
+
+class PythonSample:
+    """One sample of a controller object: its ``step``, clipping, ``applied``, ``signals``.
+
+    The one place where a controller outside the compiled loop is called, shared by
+    the simulator (:class:`ClosedLoop`) and the real-time runner. Any failure is a
+    :class:`ControllerError` naming the controller.
+    """
+
+    def __init__(self, controller: Any, label: str) -> None:
+        self.controller, self.label = controller, label
+        self._applied = getattr(controller, "applied", None)
+        self._signals = getattr(controller, "signals", None)
+        self.signal_names: tuple[str, ...] | None = None
+        self.signal_rows: list[list[float]] = []
+
+    def __call__(
+        self, t_s: float, y: np.ndarray, ref: np.ndarray, v_max: tuple[float, float]
+    ) -> tuple[float, float, bool, bool]:
+        """Clipped voltages (V) and whether each was clipped; records the signals."""
+        c, label = self.controller, self.label
+        try:
+            value = c.step(t_s, y, ref)
+        except Exception as exc:
+            raise ControllerError(
+                f"controller {label}: step at t = {t_s:.6g} s raised {type(exc).__name__}: {exc}"
+            ) from None
+        vp, vy = checked_voltages(label, t_s, value)
+        mp, my = v_max
+        cp, cy = abs(vp) > mp, abs(vy) > my
+        vp, vy = min(max(vp, -mp), mp), min(max(vy, -my), my)
+        try:
+            if self._applied is not None:
+                self._applied(vp, vy)
+            if self._signals is not None:
+                raw = self._signals()
+        except Exception as exc:
+            raise ControllerError(
+                f"controller {label}: applied/signals at t = {t_s:.6g} s raised "
+                f"{type(exc).__name__}: {exc}"
+            ) from None
+        if self._signals is not None:
+            values = checked_signals(label, t_s, raw, self.signal_names)
+            if self.signal_names is None:
+                self.signal_names = tuple(values)
+            self.signal_rows.append(list(values.values()))
+        return vp, vy, cp, cy
+
+    def signals(self, n_rows: int) -> dict[str, np.ndarray]:
+        """The recorded signals of the first ``n_rows`` samples, by name."""
+        if not self.signal_names:
+            return {}
+        table = np.array(self.signal_rows[:n_rows], dtype=np.float64).reshape(n_rows, -1)
+        return {name: table[:, j] for j, name in enumerate(self.signal_names)}
+
+
+class ClosedLoop:
+    """A scenario's closed loop, advanced with :meth:`run` from sample :attr:`k` on.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A validated scenario. With ``[controller] class`` its class is built and
+        reset here (:func:`build_controller`).
+
+    Attributes
+    ----------
+    k : int
+        The next sample to run (0 at the start, ``scenario.n_samples`` at the end).
+    x : ndarray, shape (4,)
+        True plant state ``(theta, theta', psi, psi')`` at ``t_k`` (rad, rad/s).
+    controller_state : ndarray
+        A built-in controller's internal state (:mod:`heli2dof.controllers.layout`),
+        updated in place; for a controller class, the object itself holds its state
+        (:attr:`controller`).
+    sensor_state : ndarray, shape (4,)
+        The rate filters' state (:func:`heli2dof.sensors.sensor_arrays`).
+    diverged_step : int
+        The RK4 step (counted from 1) after which the plant diverged, or -1.
+
+    Any of ``x``, ``controller_state`` and ``sensor_state`` may be overwritten (in
+    place) together with ``k`` to start from a given state.
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        self.inputs = kernel_inputs(scenario)
+        self.outputs = allocate_outputs(scenario.n_samples)
+        self.x = self.inputs.x0.copy()
+        self.controller_state = self.inputs.cstate
+        self.sensor_state = self.inputs.sensor_state
+        self.k = 0
+        self.diverged_step = -1
+        self.controller = None
+        self._sample: PythonSample | None = None
+        if scenario.controller.is_class:
+            self.controller = build_controller(scenario)
+            self._sample = PythonSample(self.controller, controller_label(scenario))
+            self._vmax = voltage_limits(scenario, self.inputs.param_rows, self.inputs.param_start)
+            self.inputs.refs.setflags(write=False)
+            self._y = np.empty(4)
+            inp = self.inputs
+            measure_into(0, self.x, inp.sensor_cfg, inp.sensor_state, inp.noise, self._y)
+
+    @property
+    def done(self) -> bool:
+        """Whether the run has reached its last sample or diverged."""
+        return self.k >= self.scenario.n_samples or self.diverged_step >= 0
+
+    def run(self, k_end: int | None = None) -> bool:
+        """Advance to sample ``k_end`` (default: the end); return whether the plant diverged.
+
+        Raises
+        ------
+        ControllerError
+            When a controller class fails at a sample (the loop stops before that sample).
+        """
+        n = self.scenario.n_samples
+        k_end = n if k_end is None else min(int(k_end), n)
+        if self.done or k_end <= self.k:
+            return self.diverged_step >= 0
+        if self._sample is None:
+            inp = self.inputs
+            self.k, self.diverged_step = run_samples(
+                self.k, k_end, self.x, inp.substeps, inp.h, inp.param_rows, inp.param_start,
+                inp.dist_start, inp.dist_end, inp.dist_torque, inp.refs, inp.laws, inp.cfg,
+                inp.gain, inp.model, inp.cstate, inp.sensor_cfg, inp.sensor_state, inp.noise,
+                *self.outputs,
+            )  # fmt: skip
+        else:
+            self._run_python(k_end)
+        return self.diverged_step >= 0
+
+    def _run_python(self, k_end: int) -> None:
+        inp, sample, y, vmax = self.inputs, self._sample, self._y, self._vmax
+        plant = (
+            inp.substeps, inp.h, inp.param_rows, inp.param_start, inp.dist_start, inp.dist_end,
+            inp.dist_torque, inp.sensor_cfg, inp.sensor_state, inp.noise, y, *self.outputs,
+        )  # fmt: skip
+        refs, ts, x = inp.refs, self.scenario.sample_time_s, self.x
+        for k in range(self.k, k_end):
+            ym = y.copy()
+            ym.setflags(write=False)
+            vp, vy, cp, cy = sample(k * ts, ym, refs[k], (vmax[k, 0], vmax[k, 1]))
+            self.k = k + 1
+            div = hold_sample(k, x, vp, vy, cp, cy, math.nan, *plant)
+            if div >= 0:
+                self.diverged_step = div
+                return
+
+    def result(self) -> SimulationResult:
+        """The record of the samples run so far."""
+        signals = {} if self._sample is None else self._sample.signals(self.k)
+        return SimulationResult.from_kernel(
+            self.scenario, self.inputs.refs, self.outputs, self.k, self.diverged_step, signals
+        )

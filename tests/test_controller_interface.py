@@ -1,0 +1,180 @@
+"""The controller seam: a user's plain-Python class (tests/user/my_controllers.py, outside
+the package) runs through simulate, run, simulate_many and the steppable loop; written
+from the paper's equations it reproduces the built-in compiled IBS and AIBS laws."""
+
+from __future__ import annotations
+
+import csv
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from heli2dof import parse_scenario, simulate, simulate_many
+from heli2dof.controllers.interface import ControllerError
+from heli2dof.engine.loop import ClosedLoop
+from heli2dof.scenario import ScenarioError, load_scenario
+
+USER = Path(__file__).parent / "user"
+BASE = {
+    "duration_s": 12.0,
+    "sample_time_s": 0.01,
+    "reference": {"pitch": {"shape": "square", "amplitude_deg": 10.0, "period_s": 6.0},
+                  "yaw": {"shape": "sine", "amplitude_deg": 20.0, "period_s": 8.0}},
+    # the true mass steps up, so the estimate has something to identify
+    "plant": {"change": [{"t_s": 4.0, "mass_kg": 2.0}]},
+}  # fmt: skip
+
+
+def user_scenario(options: dict | None = None, cls: str = "my_controllers.py:Backstepping", **top):
+    data = {**BASE, **top, "controller": {"class": cls, "options": options or {}}}
+    return parse_scenario(data, name="user", folder=USER)
+
+
+def builtin_scenario(pitch: str, yaw: str, **controller):
+    data = {**BASE, "controller": {"pitch": pitch, "yaw": yaw, **controller}}
+    return parse_scenario(data, name="builtin")
+
+
+def test_plain_python_ibs_matches_the_compiled_law() -> None:
+    user = simulate(user_scenario())
+    ref = simulate(builtin_scenario("ibs", "ibs"))
+    assert not ref.diverged and user.t.size == ref.t.size
+    assert np.max(np.abs(user.x - ref.x)) <= 1e-9
+    assert np.max(np.abs(user.voltages - ref.voltages)) <= 1e-6
+    assert np.array_equal(user.clipped, ref.clipped)
+
+
+def test_plain_python_aibs_matches_the_compiled_law() -> None:
+    user = simulate(user_scenario({"gamma": 10.0}))
+    ref = simulate(builtin_scenario("aibs", "ibs"))
+    assert np.max(np.abs(user.x - ref.x)) <= 1e-9
+    # the estimate moved, toward the new mass, and the user's signal follows the built-in one
+    assert ref.mass_hat[-1] > 1.5
+    np.testing.assert_allclose(user.signals["mass_hat_kg"][:-1], ref.mass_hat[1:], atol=1e-9)
+
+
+def test_signals_are_extra_csv_columns_after_the_standard_ones(tmp_path: Path) -> None:
+    shutil.copy(USER / "my_controllers.py", tmp_path)
+    shutil.copy(USER / "bs.toml", tmp_path)
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, "-m", "heli2dof", "run", "bs.toml", "--out", str(out)],
+        cwd=tmp_path, capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    with open(out / "trajectory.csv", encoding="utf-8") as fh:
+        header = next(csv.reader(fh))
+    from heli2dof.engine.result import CSV_COLUMNS
+
+    assert tuple(header) == (*CSV_COLUMNS, "ctrl_mass_hat_kg", "ctrl_chi_pitch")
+
+
+def test_steppable_loop_in_pieces_is_bitwise_one_run() -> None:
+    for scenario in (builtin_scenario("aibs", "lqr"), user_scenario({"gamma": 10.0})):
+        whole = simulate(scenario)
+        loop = ClosedLoop(scenario)
+        for k_end in (1, 2, 317, 318, 900, None):
+            loop.run(k_end)
+        pieces = loop.result()
+        assert np.array_equal(whole.x, pieces.x)
+        assert np.array_equal(whole.voltages, pieces.voltages)
+
+
+def test_steppable_loop_restarts_from_a_given_state() -> None:
+    """Copy the state at sample 500 into a fresh loop: the rest of the run is the same."""
+    scenario = builtin_scenario("aibs", "lqr")
+    a = ClosedLoop(scenario)
+    a.run(500)
+    b = ClosedLoop(scenario)
+    b.k = a.k
+    b.x[:] = a.x
+    b.controller_state[:] = a.controller_state
+    b.sensor_state[:] = a.sensor_state
+    a.run()
+    b.run()
+    assert np.array_equal(a.result().x[500:], b.result().x[500:])
+
+
+def test_simulate_many_mixes_classes_and_builtin_laws() -> None:
+    scenarios = [builtin_scenario("ibs", "ibs"), user_scenario(), builtin_scenario("lqr", "lqr")]
+    many = simulate_many(scenarios, workers=2)
+    for s, r in zip(scenarios, many, strict=True):
+        assert np.array_equal(simulate(s).x, r.x)
+
+
+@pytest.mark.parametrize(
+    ("options", "cls", "needle"),
+    [
+        ({"c1": -1.0}, "my_controllers.py:Backstepping", "constructor rejected"),
+        ({"nope": 1.0}, "my_controllers.py:Backstepping", "constructor rejected"),
+        ({"mode": "raise"}, "my_controllers.py:Broken", "raised RuntimeError: boom"),
+        ({"mode": "nan"}, "my_controllers.py:Broken", "non-finite"),
+        ({"mode": "shape"}, "my_controllers.py:Broken", r"shape \(3,\)"),
+    ],
+)
+def test_a_failing_controller_is_one_error_naming_it(options, cls, needle) -> None:
+    with pytest.raises(ControllerError, match=needle) as info:
+        simulate(user_scenario(options, cls))
+    assert "my_controllers.py:" in str(info.value) and "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("controller", "needle"),
+    [
+        ({"class": "missing.py:X"}, "no such file"),
+        ({"class": "my_controllers.py:Nope"}, "has no Nope"),
+        ({"class": "no_such_name"}, "not a registered controller"),
+        ({"class": "my_controllers.py:Backstepping", "pitch": "ibs"}, "cannot be used together"),
+        ({"options": {"k": 1}}, "controller.options needs controller.class"),
+    ],
+)
+def test_bad_class_is_refused_when_the_scenario_is_read(controller, needle) -> None:
+    with pytest.raises(ScenarioError, match=needle):
+        parse_scenario({"controller": controller}, folder=USER)
+
+
+def test_cli_reports_a_failing_step_in_one_line_exit_2(tmp_path: Path) -> None:
+    path = tmp_path / "broken.toml"
+    path.write_text(
+        f'duration_s = 2.0\n[controller]\nclass = "{USER / "my_controllers.py"}:Broken"\n'
+        '[controller.options]\nmode = "nan"\n',
+        encoding="utf-8",
+    )
+    proc = subprocess.run(
+        [sys.executable, "-m", "heli2dof", "run", str(path), "--out", str(tmp_path / "o")],
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "Broken" in proc.stderr and "non-finite" in proc.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_controllers_command_lists_builtin_laws() -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "heli2dof", "controllers"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    for name in ("lqr", "ibs", "aibs", "open_loop"):
+        assert f"  {name} " in proc.stdout
+
+
+def test_registered_name_resolves_and_is_listed(monkeypatch) -> None:
+    from heli2dof.controllers import registry
+
+    monkeypatch.setitem(registry._REGISTERED, "bs_test", registry.resolve(
+        registry.canonical_name("my_controllers.py:Backstepping", USER)
+    ))  # fmt: skip
+    scenario = parse_scenario({**BASE, "controller": {"class": "bs_test"}})
+    assert np.array_equal(simulate(scenario).x, simulate(user_scenario()).x)
+    assert "bs_test" in registry.registered_names()
+
+
+def test_shipped_scenario_loads_unchanged() -> None:
+    s = load_scenario("fig09_aibs_square")
+    assert not s.controller.is_class and s.controller.pitch == "aibs"
