@@ -194,6 +194,25 @@ class SensorSpec:
     seed: int = 0
 
 
+MAX_DELAY_SAMPLES = 10_000
+"""Upper bound on ``actuator.delay_samples`` (its buffer is allocated per run)."""
+
+
+@dataclass(frozen=True)
+class ActuatorSpec:
+    """Between the amplifier's command and the motors (see :mod:`heli2dof.actuator`).
+
+    ``delay_samples`` whole samples of transport delay, seeded Gaussian voltage noise
+    of standard deviation ``noise_V`` (V) added before the amplifier's limits, and a
+    first-order motor lag of time constant ``lag_s`` (s; 0: none).
+    """
+
+    delay_samples: int = 0
+    lag_s: float = 0.0
+    noise_V: float = 0.0
+    seed: int = 0
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A validated simulation scenario (times in s, angles in rad unless named ``_deg``)."""
@@ -211,6 +230,7 @@ class Scenario:
     reference_yaw: ReferenceSpec = ReferenceSpec()
     controller: ControllerSpec = ControllerSpec()
     sensor: SensorSpec = SensorSpec()
+    actuator: ActuatorSpec = ActuatorSpec()
 
     @property
     def n_samples(self) -> int:
@@ -349,6 +369,7 @@ _TOP_KEYS = (
     "reference",
     "controller",
     "sensor",
+    "actuator",
 )
 
 
@@ -546,6 +567,22 @@ def _parse_sensor(table: Any) -> SensorSpec:
     return SensorSpec(**kw)
 
 
+def _parse_actuator(table: Any) -> ActuatorSpec:
+    table = dict(_table(table, "actuator"))
+    _check_keys(table, {f.name for f in dataclasses.fields(ActuatorSpec)}, "actuator.")
+    kw: dict[str, Any] = {}
+    for key, top in (("delay_samples", MAX_DELAY_SAMPLES), ("seed", None)):
+        if key in table:
+            value = _integer(table.pop(key), f"actuator.{key}")
+            if value < 0 or (top is not None and value > top):
+                bound = f"between 0 and {top}" if top is not None else "not negative"
+                raise ScenarioError(f"actuator.{key} must be {bound} (got {value})")
+            kw[key] = value
+    for key, value in table.items():
+        kw[key] = _rule(_nonnegative, _number(value, f"actuator.{key}"), f"actuator.{key}")
+    return ActuatorSpec(**kw)
+
+
 def parse_scenario(
     data: Mapping[str, Any], name: str = "scenario", folder: str | Path | None = None
 ) -> Scenario:
@@ -585,6 +622,7 @@ def parse_scenario(
     folder = None if folder is None else Path(folder)
     kw["controller"] = _parse_controller(data.get("controller", {}), folder)
     kw["sensor"] = _parse_sensor(data.get("sensor", {}))
+    kw["actuator"] = _parse_actuator(data.get("actuator", {}))
     scenario = Scenario(**kw)
 
     ratio = scenario.sample_time_s / scenario.step_s

@@ -113,6 +113,7 @@ class VirtualHelicopter:
             inputs.dist_start,
             inputs.dist_end,
             inputs.dist_torque,
+            inputs.actuator,  # the motor lag acts; delay and noise are per sample (none here)
         )
         cfg = inputs.sensor_cfg
         self._encoders = (cfg[S_PITCH0], cfg[S_Q_PITCH], cfg[S_YAW0], cfg[S_Q_YAW])

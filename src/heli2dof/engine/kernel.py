@@ -1,9 +1,10 @@
 """The compiled closed loop: sample-and-hold control over an RK4 plant.
 
 At sample ``k`` (``t_k = k Ts``) the sensor model measures ``x(t_k)``, the
-controller computes and clips ``V_k`` and updates its internal state, and RK4
-advances the plant over ``[t_k, t_k + Ts)`` in ``substeps`` steps of ``h`` with
-``V_k`` held. The true parameters and the external torques are those at each RK4
+controller computes and clips ``V_k`` and updates its internal state, the
+actuator (:mod:`heli2dof.actuator`: delay, voltage noise, motor lag) turns it into the
+amplifier's output, and RK4 advances the plant over ``[t_k, t_k + Ts)`` in
+``substeps`` steps of ``h`` with that output held. The true parameters and the external torques are those at each RK4
 step's start, looked up by the global step index ``i = k substeps + j`` so that no
 floating-point clock can put a change one step early or late.
 
@@ -16,6 +17,7 @@ import math
 
 import numpy as np
 
+from heli2dof.actuator import amplifier_output, motor_voltages
 from heli2dof.controllers.layout import MASS_HAT
 from heli2dof.controllers.step import control_step
 from heli2dof.jit import compiled
@@ -88,11 +90,13 @@ def hold_voltages(
     dist_start: np.ndarray,
     dist_end: np.ndarray,
     dist_torque: np.ndarray,
+    actuator: np.ndarray,
 ) -> tuple[tuple[float, float, float, float], int, bool]:
-    """Advance the plant over RK4 steps ``i0 .. i1-1`` with the voltages (V) held.
+    """Advance the plant over RK4 steps ``i0 .. i1-1`` with the amplifier's voltages (V) held.
 
     Each step uses the true parameters and disturbance torques at its index (see
-    :func:`run_closed_loop` for the arrays).
+    :func:`run_closed_loop` for the arrays) and the motors' mean voltages over it
+    (:func:`heli2dof.actuator.motor_voltages`; ``actuator``'s lag state advances).
 
     Returns
     -------
@@ -105,7 +109,8 @@ def hold_voltages(
         while seg + 1 < param_start.size and param_start[seg + 1] <= i:
             seg += 1
         p = param_rows[seg]
-        tp, ty = input_torques(v_pitch, v_yaw, p)
+        m_p, m_y = motor_voltages(actuator, v_pitch, v_yaw, h)
+        tp, ty = input_torques(m_p, m_y, p)
         dp, dy = external_torque(i, dist_start, dist_end, dist_torque)
         x = rk4_step(x, (tp + dp, ty + dy), p, h)
         if is_diverged(x):
@@ -134,6 +139,8 @@ def run_samples(
     sensor_cfg: np.ndarray,
     sensor_state: np.ndarray,
     noise: np.ndarray,
+    actuator: np.ndarray,
+    actuator_noise: np.ndarray,
     out_x: np.ndarray,
     out_v: np.ndarray,
     out_mass: np.ndarray,
@@ -164,8 +171,10 @@ def run_samples(
         Controller arrays (:mod:`heli2dof.controllers.layout`); ``cstate`` is updated.
     sensor_cfg, sensor_state, noise : ndarray
         Sensor arrays (:func:`heli2dof.sensors.sensor_arrays`); ``sensor_state`` is updated.
+    actuator, actuator_noise : ndarray
+        Actuator arrays (:func:`heli2dof.actuator.actuator_arrays`); ``actuator`` is updated.
     out_x, out_v, out_mass, out_clipped : ndarray, shapes (N, 4), (N, 2), (N, 2), (N, 2)
-        Row ``k`` is written at sample ``k``: true state at ``t_k``, held voltages,
+        Row ``k`` is written at sample ``k``: true state at ``t_k``, commanded voltages,
         ``[mass_hat, mass_true]`` and whether each voltage was clipped.
 
     Returns
@@ -190,9 +199,12 @@ def run_samples(
         out_v[k, 0], out_v[k, 1] = vp, vy
         out_mass[k, 1] = p[MASS]
         out_clipped[k, 0], out_clipped[k, 1] = cp, cy
+        ap, ay = amplifier_output(
+            actuator, k, vp, vy, actuator_noise, p[V_PITCH_MAX], p[V_YAW_MAX]
+        )
         xt, i_end, diverged = hold_voltages(
-            xt, i0, i0 + substeps, vp, vy, h,
-            param_rows, param_start, dist_start, dist_end, dist_torque,
+            xt, i0, i0 + substeps, ap, ay, h,
+            param_rows, param_start, dist_start, dist_end, dist_torque, actuator,
         )  # fmt: skip
         if diverged:
             x[0], x[1], x[2], x[3] = xt
@@ -220,6 +232,8 @@ def run_closed_loop(
     sensor_cfg: np.ndarray,
     sensor_state: np.ndarray,
     noise: np.ndarray,
+    actuator: np.ndarray,
+    actuator_noise: np.ndarray,
     out_x: np.ndarray,
     out_v: np.ndarray,
     out_mass: np.ndarray,
@@ -234,7 +248,7 @@ def run_closed_loop(
     return run_samples(
         0, refs.shape[0], x, substeps, h, param_rows, param_start, dist_start, dist_end,
         dist_torque, refs, laws, cfg, gain, model, cstate, sensor_cfg, sensor_state, noise,
-        out_x, out_v, out_mass, out_clipped,
+        actuator, actuator_noise, out_x, out_v, out_mass, out_clipped,
     )  # fmt: skip
 
 
@@ -271,6 +285,8 @@ def hold_sample(
     sensor_cfg: np.ndarray,
     sensor_state: np.ndarray,
     noise: np.ndarray,
+    actuator: np.ndarray,
+    actuator_noise: np.ndarray,
     y: np.ndarray,
     out_x: np.ndarray,
     out_v: np.ndarray,
@@ -280,7 +296,7 @@ def hold_sample(
     """The plant's half of sample ``k`` for a controller outside the compiled loop.
 
     Writes row ``k`` (as :func:`run_samples` does) with the clipped voltages ``vp``,
-    ``vy`` (V), holds them over the sample, leaves the state at ``t_{k+1}`` in ``x``
+    ``vy`` (V), holds the actuator's output for them over the sample, leaves the state at ``t_{k+1}`` in ``x``
     and, when there is a next sample, its measurement in ``y``. Returns the RK4 step
     index (counted from 1) after which the state diverged, or -1.
     """
@@ -293,9 +309,11 @@ def hold_sample(
     out_v[k, 0], out_v[k, 1] = vp, vy
     out_mass[k, 0], out_mass[k, 1] = mass_hat, param_rows[seg, MASS]
     out_clipped[k, 0], out_clipped[k, 1] = cp, cy
+    p = param_rows[seg]
+    ap, ay = amplifier_output(actuator, k, vp, vy, actuator_noise, p[V_PITCH_MAX], p[V_YAW_MAX])
     xt, i_end, diverged = hold_voltages(
-        xt, i0, i0 + substeps, vp, vy, h, param_rows, param_start, dist_start, dist_end,
-        dist_torque,
+        xt, i0, i0 + substeps, ap, ay, h, param_rows, param_start, dist_start, dist_end,
+        dist_torque, actuator,
     )  # fmt: skip
     x[0], x[1], x[2], x[3] = xt
     if diverged:

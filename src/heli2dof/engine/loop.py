@@ -215,7 +215,7 @@ class ClosedLoop:
                 self.k, k_end, self.x, inp.substeps, inp.h, inp.param_rows, inp.param_start,
                 inp.dist_start, inp.dist_end, inp.dist_torque, inp.refs, inp.laws, inp.cfg,
                 inp.gain, inp.model, inp.cstate, inp.sensor_cfg, inp.sensor_state, inp.noise,
-                *self.outputs,
+                inp.actuator, inp.actuator_noise, *self.outputs,
             )  # fmt: skip
         else:
             self._run_python(k_end)
@@ -225,7 +225,8 @@ class ClosedLoop:
         inp, sample, y, vmax = self.inputs, self._sample, self._y, self._vmax
         plant = (
             inp.substeps, inp.h, inp.param_rows, inp.param_start, inp.dist_start, inp.dist_end,
-            inp.dist_torque, inp.sensor_cfg, inp.sensor_state, inp.noise, y, *self.outputs,
+            inp.dist_torque, inp.sensor_cfg, inp.sensor_state, inp.noise, inp.actuator,
+            inp.actuator_noise, y, *self.outputs,
         )  # fmt: skip
         refs, ts, x = inp.refs, self.scenario.sample_time_s, self.x
         for k in range(self.k, k_end):

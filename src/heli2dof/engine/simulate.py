@@ -7,6 +7,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from heli2dof.actuator import actuator_arrays
 from heli2dof.controllers.pair import ControllerPair
 from heli2dof.engine.result import SimulationResult
 from heli2dof.model.point_mass import add_point_mass
@@ -63,6 +64,8 @@ class KernelInputs(NamedTuple):
     sensor_cfg: np.ndarray
     sensor_state: np.ndarray
     noise: np.ndarray
+    actuator: np.ndarray
+    actuator_noise: np.ndarray
 
 
 def kernel_inputs(scenario: Scenario) -> KernelInputs:
@@ -83,6 +86,7 @@ def kernel_inputs(scenario: Scenario) -> KernelInputs:
     spec = PLACEHOLDER if scenario.controller.is_class else scenario.controller
     ctrl = ControllerPair(spec, scenario.plant, ts)
     s_cfg, s_state, noise = sensor_arrays(scenario.sensor, x0, ts, n)
+    actuator, actuator_noise = actuator_arrays(scenario.actuator, n)
     return KernelInputs(
         x0=x0,
         substeps=scenario.substeps,
@@ -101,6 +105,8 @@ def kernel_inputs(scenario: Scenario) -> KernelInputs:
         sensor_cfg=s_cfg,
         sensor_state=s_state,
         noise=noise,
+        actuator=actuator,
+        actuator_noise=actuator_noise,
     )
 
 
