@@ -37,8 +37,12 @@ register("test_counted", Counted)
 
 
 def _scenario(**tables) -> dict:
-    base = {"duration_s": 2.0, "sample_time_s": 0.01, "initial": {"pitch_deg": 0.0},
-            "controller": {"class": "test_counted"}}  # fmt: skip
+    base = {
+        "duration_s": 2.0,
+        "sample_time_s": 0.01,
+        "initial": {"pitch_deg": 0.0},
+        "controller": {"class": "test_counted"},
+    }
     base.update(tables)
     return base
 
@@ -46,9 +50,9 @@ def _scenario(**tables) -> dict:
 @pytest.mark.parametrize("delay", [1, 3, 7])
 def test_delay_is_the_command_shifted_by_whole_samples(delay: int) -> None:
     delayed = simulate(parse_scenario(_scenario(actuator={"delay_samples": delay})))
-    shifted = simulate(parse_scenario(
-        _scenario(controller={"class": "test_counted", "options": {"shift": delay}})
-    ))  # fmt: skip
+    shifted = simulate(
+        parse_scenario(_scenario(controller={"class": "test_counted", "options": {"shift": delay}}))
+    )
     np.testing.assert_array_equal(delayed.x, shifted.x)
     np.testing.assert_array_equal(delayed.voltages[:-delay], shifted.voltages[delay:])
 
@@ -67,8 +71,9 @@ def _lagged_reference(tau: float, t_end: float) -> np.ndarray:
     # integrate sample by sample: the command jumps at each sample
     z = np.zeros(6)
     for k in range(round(t_end / 0.01)):
-        z = solve_ivp(rhs, (k * 0.01, (k + 1) * 0.01), z, method="DOP853", rtol=1e-12,
-                      atol=1e-12).y[:, -1]  # fmt: skip
+        z = solve_ivp(
+            rhs, (k * 0.01, (k + 1) * 0.01), z, method="DOP853", rtol=1e-12, atol=1e-12
+        ).y[:, -1]
     return z[:4]
 
 
@@ -77,8 +82,9 @@ def test_motor_lag_agrees_with_the_lag_as_a_state_and_converges_with_the_step() 
     truth = _lagged_reference(tau, t_end)
     errors = []
     for step in (0.002, 0.001):
-        run = simulate(parse_scenario(_scenario(duration_s=t_end + 0.01, step_s=step,
-                                                actuator={"lag_s": tau})))  # fmt: skip
+        run = simulate(
+            parse_scenario(_scenario(duration_s=t_end + 0.01, step_s=step, actuator={"lag_s": tau}))
+        )
         errors.append(np.max(np.abs(run.x[-1] - truth)))
     assert errors[1] < 1e-4
     assert errors[0] / errors[1] > 1.8  # the mean voltage per step: second order in the step
@@ -102,8 +108,9 @@ def test_voltage_noise_is_seeded_gaussian_and_clipped_by_the_amplifier() -> None
 
 def test_defaults_leave_the_command_untouched() -> None:
     plain = simulate(parse_scenario(_scenario()))
-    explicit = simulate(parse_scenario(_scenario(actuator={"delay_samples": 0, "lag_s": 0.0,
-                                                           "noise_V": 0.0})))  # fmt: skip
+    explicit = simulate(
+        parse_scenario(_scenario(actuator={"delay_samples": 0, "lag_s": 0.0, "noise_V": 0.0}))
+    )
     np.testing.assert_array_equal(plain.x, explicit.x)
 
 

@@ -176,8 +176,12 @@ def test_super_twisting_gain_rule_is_certified_by_moreno_osorio() -> None:
     for lip in (0.5, 2.0, 5.0, 40.0):
         k1, k2 = twisting_gains(lip)
         log_p = (math.log(2 * k2 + k1**2 / 2), 0.0, -k1 / 2)
-        assert min(_sta_time_bound(k1, k2, lip, 1.0, 0.0, (*log_p, e))
-                   for e in np.linspace(-4, 4, 161)) < math.inf  # fmt: skip
+        assert (
+            min(
+                _sta_time_bound(k1, k2, lip, 1.0, 0.0, (*log_p, e)) for e in np.linspace(-4, 4, 161)
+            )
+            < math.inf
+        )
 
 
 def _disturbed_double_integrator(ts: float, duration: float, lip: float, c: float = 1.0):
@@ -209,8 +213,11 @@ def test_super_twisting_converges_in_finite_time_on_a_disturbed_double_integrato
     lip = 2.0
     k1, k2 = twisting_gains(lip)
     s0, z0 = 1.0, 0.0  # x = 1, x' = 0, z~(0) = z(0) - d(0) = 0
-    best = minimize(lambda v: min(_sta_time_bound(k1, k2, lip, s0, z0, v), 1e9),
-                    [2.0, 0.0, -1.5, 1.4], method="Nelder-Mead")  # fmt: skip
+    best = minimize(
+        lambda v: min(_sta_time_bound(k1, k2, lip, s0, z0, v), 1e9),
+        [2.0, 0.0, -1.5, 1.4],
+        method="Nelder-Mead",
+    )
     bound = best.fun
     assert bound < 20.0
     t, s, _ = _disturbed_double_integrator(2e-4, bound + 1.0, lip)
@@ -257,8 +264,9 @@ def test_mpc_first_move_is_the_discrete_lqr_when_no_limit_is_active(rng) -> None
 def test_mpc_terminal_cost_makes_the_horizon_irrelevant_unconstrained(n: int) -> None:
     short = _mpc(horizon_s=n * 0.01)
     assert short.n == n
-    np.testing.assert_allclose(short.unconstrained[:2], _mpc(horizon_s=0.5).unconstrained[:2],
-                               atol=1e-9)  # fmt: skip
+    np.testing.assert_allclose(
+        short.unconstrained[:2], _mpc(horizon_s=0.5).unconstrained[:2], atol=1e-9
+    )
 
 
 @settings(max_examples=60, deadline=None)

@@ -22,6 +22,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "heli2dof.boards.cli",
     "heli2dof.sweeps.cli",
     "heli2dof.experiments.paper",
+    "heli2dof.benchmark.cli",
 )
 """Modules that add subcommands (``register(subparsers)``), besides the core ones here."""
 

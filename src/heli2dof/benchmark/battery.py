@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from heli2dof.params import FIELDS
 from heli2dof.scenario import ScenarioError, parse_scenario, read_toml
 from heli2dof.sweeps.spec import RandomKey, SweepSpec, base_value, is_number, with_values
 
@@ -27,16 +28,19 @@ DEFAULT_BATTERY = "heli2dof-v1"
 
 TOP_KEYS = ("battery", "version", "description", "scoring", "scenario", "test")
 TEST_KEYS = (
-    "name", "description", "scenario", "sweep", "monte_carlo", "settle_from_s",
-    "failure_pitch_rms_deg", "failure_yaw_rms_deg",
-)  # fmt: skip
+    "name",
+    "description",
+    "scenario",
+    "sweep",
+    "monte_carlo",
+    "settle_from_s",
+    "failure_pitch_rms_deg",
+    "failure_yaw_rms_deg",
+)
 SWEEP_KEYS = ("key", "each", "values", "relative")
 MONTE_CARLO_KEYS = ("samples", "relative", "keys")
 
-BELIEF_FIELDS = (
-    "l_cm_m", "J_pitch_kg_m2", "J_yaw_kg_m2", "K_pp_Nm_V", "K_py_Nm_V", "K_yp_Nm_V",
-    "K_yy_Nm_V", "B_pitch_Nms_rad", "B_yaw_Nms_rad", "g_m_s2",
-)  # fmt: skip
+BELIEF_FIELDS = tuple(f for f in FIELDS if f != "mass_kg" and not f.startswith("v_"))
 """Plant fields pinned in every run's ``[controller.model]`` (with ``model_mass_kg``): the
 controller always believes the nominal plant of the battery's ``[scenario]``."""
 
@@ -200,8 +204,15 @@ def _sweep_tests(entry: dict, prefix: str, common: dict[str, Any]) -> list[Test]
                     values[key] = size
             points.append(Point(values=values, size=float(size)))
         name = common["name"] if "key" in sweep else f"{common['name']}:{keys[0].split('.')[-1]}"
-        tests.append(Test(**{**common, "name": name}, kind="sweep", keys=keys,
-                          points=tuple(points), relative=relative))  # fmt: skip
+        tests.append(
+            Test(
+                **{**common, "name": name},
+                kind="sweep",
+                keys=keys,
+                points=tuple(points),
+                relative=relative,
+            )
+        )
     return tests
 
 
@@ -229,8 +240,13 @@ def _monte_carlo_test(entry: dict, prefix: str, common: dict[str, Any], seed: in
             raise _fail(f"{where}keys", f"needs a number at {key}")
         lo, hi = sorted((centre * (1 - spread), centre * (1 + spread)))
         random.append(RandomKey(key, "uniform", lo, hi))
-    draws = SweepSpec(base=dict(scenario), base_name=common["name"], samples=samples,
-                      seed=seed, random=tuple(random))  # fmt: skip
+    draws = SweepSpec(
+        base=dict(scenario),
+        base_name=common["name"],
+        samples=samples,
+        seed=seed,
+        random=tuple(random),
+    )
     points = tuple(Point(values=draws.run_values(i), size=spread, draw=i) for i in range(samples))
     return Test(**common, kind="monte_carlo", keys=keys, points=points)
 
@@ -258,7 +274,7 @@ def parse_battery(data: Mapping[str, Any], seed: int = 0) -> Battery:
     _check_keys(scoring_table, tuple(Scoring.__dataclass_fields__), "scoring.")
     scoring = Scoring(**{k: _number(v, f"scoring.{k}") for k, v in scoring_table.items()})
     base = _table(data.get("scenario", {}), "scenario")
-    base = merged(base, {"sensor": {"seed": seed}})
+    base = merged(base, {"sensor": {"seed": seed}, "actuator": {"seed": seed}})
     try:
         parse_scenario(base)
     except ScenarioError as exc:
@@ -318,9 +334,13 @@ def parse_battery(data: Mapping[str, Any], seed: int = 0) -> Battery:
         json.dumps({"battery": data, "seed": seed}, sort_keys=True, default=str).encode()
     ).hexdigest()
     return Battery(
-        name=name, version=version, description=description, scoring=scoring,
-        tests=tuple(tests), digest=digest,
-    )  # fmt: skip
+        name=name,
+        version=version,
+        description=description,
+        scoring=scoring,
+        tests=tuple(tests),
+        digest=digest,
+    )
 
 
 def battery_path(name_or_file: str | Path) -> Path:

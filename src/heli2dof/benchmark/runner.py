@@ -51,8 +51,15 @@ BUILT_IN: dict[str, dict[str, Any]] = {
 """The built-in controllers, by benchmark name: Quanser's LQR+I, the paper's IBS and
 AIBS (AIBS pitch with LQR yaw, the paper's pairing) and the five baselines."""
 
-TRAJECTORY_COLUMNS = ("t_s", "pitch_deg", "yaw_deg", "pitch_ref_deg", "yaw_ref_deg",
-                      "v_pitch_V", "v_yaw_V")  # fmt: skip
+TRAJECTORY_COLUMNS = (
+    "t_s",
+    "pitch_deg",
+    "yaw_deg",
+    "pitch_ref_deg",
+    "yaw_ref_deg",
+    "v_pitch_V",
+    "v_yaw_V",
+)
 
 
 @dataclass(frozen=True)
@@ -70,8 +77,9 @@ def _controller_file(path: Path) -> ControllerEntry:
     where = f"{path.name}:"
     unknown = [k for k in data if k != "controller"]
     if unknown:
-        raise ScenarioError(f"{where} unknown key {unknown[0]} (a controller file holds "
-                            "only a [controller] table)")  # fmt: skip
+        raise ScenarioError(
+            f"{where} unknown key {unknown[0]} (a controller file holds only a [controller] table)"
+        )
     table = data.get("controller")
     if not isinstance(table, dict):
         raise ScenarioError(f"{where} controller must be a [controller] table")
@@ -163,13 +171,40 @@ def plan(battery: Battery, controllers: Sequence[ControllerEntry]) -> list[Job]:
                 try:
                     scenario = parse_scenario(with_values(base, point.values), name=test.name)
                 except ScenarioError as exc:
-                    raise ScenarioError(f"controller {entry.label}, test {test.name}: {exc}") from None
-                jobs.append(Job(
-                    run=len(jobs), controller=entry.label, test=test.name, point=i,
-                    size=point.size, draw=point.draw, scenario=scenario, settings=settings,
-                    keep_trajectory=test.kind == "single",
-                ))  # fmt: skip
+                    raise ScenarioError(
+                        f"controller {entry.label}, test {test.name}: {exc}"
+                    ) from None
+                jobs.append(
+                    Job(
+                        run=len(jobs),
+                        controller=entry.label,
+                        test=test.name,
+                        point=i,
+                        size=point.size,
+                        draw=point.draw,
+                        scenario=scenario,
+                        settings=settings,
+                        keep_trajectory=test.kind == "single",
+                    )
+                )
     return jobs
+
+
+def preflight(jobs: Sequence[Job]) -> None:
+    """Build each controller class once (constructor and ``reset``) before anything runs.
+
+    Raises
+    ------
+    ControllerError
+        For a constructor that rejects its options or a ``reset`` that raises.
+    """
+    from heli2dof.engine.loop import build_controller
+
+    seen: set[str] = set()
+    for job in jobs:
+        if job.controller not in seen and job.scenario.controller.is_class:
+            build_controller(job.scenario)
+        seen.add(job.controller)
 
 
 def plan_digest(battery: Battery, controllers: Sequence[ControllerEntry], version: str) -> str:
@@ -248,20 +283,19 @@ def local_backend(workers: int) -> Backend:
     return run
 
 
+def dask_task(runs: list[int], jobs: list[Job], trajectories: bool, workers: int) -> list[Outcome]:
+    """:func:`run_jobs` with the task signature of the sweeps' Dask back end."""
+    return run_jobs(jobs)
+
+
 def dask_backend(scheduler: str | None = None, local_workers: int | None = None) -> Backend:
-    """Chunks as tasks of a Dask cluster (see :func:`heli2dof.sweeps.dask_backend.dask_backend`)."""
-    from heli2dof.sweeps.dask_backend import cluster_client
+    """Chunks as tasks of a Dask cluster (:func:`heli2dof.sweeps.dask_backend.dask_backend`)."""
+    from heli2dof.sweeps import dask_backend as db
+
+    sweep_backend = db.dask_backend(scheduler, local_workers, task=dask_task)
 
     def run(chunks: list[list[Job]]) -> Iterator[list[Outcome]]:
-        if not chunks:
-            return
-        with cluster_client(scheduler, local_workers) as client:
-            import distributed
-
-            futures = [client.submit(run_jobs, chunk, pure=False) for chunk in chunks]
-            for future in distributed.as_completed(futures):
-                yield future.result()
-                future.release()
+        yield from sweep_backend([([j.run for j in c], c) for c in chunks], False)
 
     return run
 
@@ -316,8 +350,9 @@ class RunStore:
         """Write a finished chunk: its trajectories, then its part file (the commit)."""
         for o in outcomes:
             if o.trajectory is not None:
-                write_table(pa.table(o.trajectory),
-                            self.folder / TRAJECTORIES / f"run-{o.run:06d}.parquet")  # fmt: skip
+                write_table(
+                    pa.table(o.trajectory), self.folder / TRAJECTORIES / f"run-{o.run:06d}.parquet"
+                )
         rows = [{"run": o.run, **o.row} for o in outcomes]
         table = pa.Table.from_pylist(rows, schema=_row_schema())
         write_table(table, self.folder / f"part-{min(o.run for o in outcomes):07d}.parquet")
@@ -344,8 +379,12 @@ def _row_schema() -> pa.Schema:
 
     fields = [pa.field("run", pa.int64())]
     fields += [pa.field(name, pa.float64()) for name in METRIC_COLUMNS]
-    fields += [pa.field("diverged", pa.bool_()), pa.field("failed", pa.bool_()),
-               pa.field("score", pa.float64()), pa.field("error", pa.string())]  # fmt: skip
+    fields += [
+        pa.field("diverged", pa.bool_()),
+        pa.field("failed", pa.bool_()),
+        pa.field("score", pa.float64()),
+        pa.field("error", pa.string()),
+    ]
     return pa.schema(fields)
 
 
@@ -380,8 +419,15 @@ def run_benchmark(
 def iter_rows(jobs: Iterable[Job], rows: Mapping[int, Mapping[str, Any]]) -> list[dict[str, Any]]:
     """Each job's identity joined with its stored row, in run order."""
     return [
-        {"run": j.run, "controller": j.controller, "test": j.test, "point": j.point,
-         "size": j.size, "draw": j.draw, "seed": j.scenario.sensor.seed,
-         **{k: v for k, v in rows[j.run].items() if k != "run"}}
+        {
+            "run": j.run,
+            "controller": j.controller,
+            "test": j.test,
+            "point": j.point,
+            "size": j.size,
+            "draw": j.draw,
+            "seed": j.scenario.sensor.seed,
+            **{k: v for k, v in rows[j.run].items() if k != "run"},
+        }
         for j in jobs
-    ]  # fmt: skip
+    ]

@@ -33,15 +33,26 @@ import numpy as np
 
 from heli2dof.metrics import AXES, window_metrics
 
-METRICS = ("rms_error_deg", "iae_deg_s", "max_error_deg", "settling_s", "energy_V2s",
-           "saturated_fraction")  # fmt: skip
+METRICS = (
+    "rms_error_deg",
+    "iae_deg_s",
+    "max_error_deg",
+    "settling_s",
+    "energy_V2s",
+    "saturated_fraction",
+)
 """Per-axis metrics of a run (columns ``pitch_<name>`` and ``yaw_<name>``)."""
 
 METRIC_COLUMNS = tuple(f"{axis}_{name}" for axis in AXES for name in METRICS)
 
 
-def run_score(pitch_rms_deg: float, yaw_rms_deg: float, failed: bool,
-              pitch_scale_deg: float, yaw_scale_deg: float) -> float:  # fmt: skip
+def run_score(
+    pitch_rms_deg: float,
+    yaw_rms_deg: float,
+    failed: bool,
+    pitch_scale_deg: float,
+    yaw_scale_deg: float,
+) -> float:
     """``1 / (1 + pitch RMS / pitch scale + yaw RMS / yaw scale)``, 0 for a failed run."""
     if failed:
         return 0.0
@@ -75,8 +86,9 @@ def run_row(result: Any, settings: Mapping[str, float]) -> dict[str, Any]:
     )
     row["diverged"] = bool(result.diverged)
     row["failed"] = failed
-    row["score"] = run_score(pitch, yaw, failed, settings["pitch_scale_deg"],
-                             settings["yaw_scale_deg"])  # fmt: skip
+    row["score"] = run_score(
+        pitch, yaw, failed, settings["pitch_scale_deg"], settings["yaw_scale_deg"]
+    )
     return row
 
 
@@ -120,10 +132,14 @@ def test_table(rows: Sequence[Mapping[str, Any]], tests: Sequence[Any]) -> list[
                 continue
             failed = [bool(r["failed"]) for r in runs]
             entry: dict[str, Any] = {
-                "controller": controller, "test": test.name, "family": test.family,
-                "group": test.group, "kind": test.kind, "runs": len(runs),
+                "controller": controller,
+                "test": test.name,
+                "family": test.family,
+                "group": test.group,
+                "kind": test.kind,
+                "runs": len(runs),
                 "success_rate": 1.0 - float(np.mean(failed)),
-            }  # fmt: skip
+            }
             entry["breaking_point"] = (
                 breaking_point([r["size"] for r in runs], failed, test.relative)
                 if test.kind == "sweep"
@@ -156,19 +172,25 @@ def leaderboard(table: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
         perf_rms = [r["pitch_rms_error_deg"] for r in mine if r["group"] == "performance"]
         rob = float(np.mean(robustness)) if robustness else float("nan")
         perf = float(np.mean(performance)) if performance else float("nan")
-        rows.append({
-            "controller": controller,
-            "robustness_score": rob,
-            "performance_score": perf,
-            "overall_score": float(np.nanmean([rob, perf])) if robustness or performance
-            else float("nan"),
-            "performance_tests_failed": sum(
-                r["success_rate"] < 1.0 for r in mine if r["group"] == "performance"
-            ),
-            "mean_pitch_rms_deg": float(np.mean(perf_rms)) if perf_rms else float("nan"),
-        })  # fmt: skip
-    for score, rank in (("overall_score", "rank"), ("robustness_score", "rank_robustness"),
-                        ("performance_score", "rank_performance")):  # fmt: skip
+        rows.append(
+            {
+                "controller": controller,
+                "robustness_score": rob,
+                "performance_score": perf,
+                "overall_score": float(np.nanmean([rob, perf]))
+                if robustness or performance
+                else float("nan"),
+                "performance_tests_failed": sum(
+                    r["success_rate"] < 1.0 for r in mine if r["group"] == "performance"
+                ),
+                "mean_pitch_rms_deg": float(np.mean(perf_rms)) if perf_rms else float("nan"),
+            }
+        )
+    for score, rank in (
+        ("overall_score", "rank"),
+        ("robustness_score", "rank_robustness"),
+        ("performance_score", "rank_performance"),
+    ):
         for row, r in zip(rows, ranks([row[score] for row in rows]), strict=True):
             row[rank] = r
     return sorted(rows, key=lambda row: (row["rank"], row["controller"]))

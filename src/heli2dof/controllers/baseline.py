@@ -20,6 +20,7 @@ with ``M`` and ``h`` from :mod:`heli2dof.model.dynamics` (the equations once).
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Mapping
 from typing import Any, ClassVar
@@ -86,6 +87,15 @@ class Baseline:
     SUMMARY: ClassVar[str] = ""
     OPTIONS: ClassVar[Mapping[str, Any]] = {}
     CHOICES: ClassVar[Mapping[str, tuple[str, ...]]] = {}
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        cls.__signature__ = inspect.Signature(  # what ``heli2dof controllers`` lists
+            [
+                inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=default)
+                for name, default in cls.OPTIONS.items()
+            ]
+        )
 
     def __init__(self, **options: Any) -> None:
         values = dict(self.OPTIONS)

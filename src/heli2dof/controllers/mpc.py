@@ -151,7 +151,7 @@ def prepare(
 
     The bounds are the limits ``v_max`` (tiled over the horizon) less the feed-forward
     ``V_ff`` (V, shape (2,)).
-    """  # fmt: skip
+    """
     xi = error_state(y, ref, z)
     ff_p, ff_y = computed_torque(ref[0, 0], ref[0, 1], ref[1, 1], ref[0, 2], ref[1, 2], p)
     ff = np.empty(v_max.size)
@@ -209,7 +209,7 @@ def box_mpc_step(
     """One sample with the compiled solver: voltages (V) and QP iterations (0: unconstrained).
 
     ``u`` holds the previous solution on entry and this sample's on return.
-    """  # fmt: skip
+    """
     xi, fx, lb, ub, free, inside, ff = prepare(gain, f, v_max, z, y, ref, p)
     iterations = 0
     if inside:
@@ -286,10 +286,20 @@ class MPC(Baseline):
         o = self.options
         if self._osqp is None:
             v_p, v_y, self.iterations = box_mpc_step(
-                self.unconstrained, self.h, self.f, self.v_max, self.z, self.u, y, ref,
-                self.model, self.ts, self.inv_lipschitz, o["tolerance_V"],
+                self.unconstrained,
+                self.h,
+                self.f,
+                self.v_max,
+                self.z,
+                self.u,
+                y,
+                ref,
+                self.model,
+                self.ts,
+                self.inv_lipschitz,
+                o["tolerance_V"],
                 int(o["max_iterations"]),
-            )  # fmt: skip
+            )
             return v_p, v_y
         xi, fx, lb, ub, u, inside, ff = prepare(
             self.unconstrained, self.f, self.v_max, self.z, y, ref, self.model

@@ -84,7 +84,7 @@ def mrac_step(
 
     ``phi_ref`` is the reference model's transition matrix over one sample,
     ``last_ref`` (shape (2, 3)) the previous sample's reference (NaN before the first).
-    """  # fmt: skip
+    """
     xi = error_state(y, ref, z)
     if math.isnan(last_ref[0, 0]):
         xi_m[:] = xi
@@ -135,6 +135,17 @@ class MRAC(Baseline):
         """Voltages (V) before the amplifier limits."""
         o = self.options
         return mrac_step(
-            self.gain, self.pb, self.phi_ref, self.theta, self.xi_m, self.z, self.last_ref,
-            self.model, y, ref, self.ts, o["gamma"], o["theta_max_V"],
-        )  # fmt: skip
+            self.gain,
+            self.pb,
+            self.phi_ref,
+            self.theta,
+            self.xi_m,
+            self.z,
+            self.last_ref,
+            self.model,
+            y,
+            ref,
+            self.ts,
+            o["gamma"],
+            o["theta_max_V"],
+        )

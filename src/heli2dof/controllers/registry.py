@@ -36,6 +36,16 @@ ENTRY_POINT_GROUP = "heli2dof.controllers"
 
 _REGISTERED: dict[str, Callable[..., Any]] = {}
 
+BUILT_IN_CLASSES: dict[str, str] = {
+    "pid": "heli2dof.controllers.pid:PID",
+    "smc": "heli2dof.controllers.sliding_mode:SlidingMode",
+    "sta": "heli2dof.controllers.super_twisting:SuperTwisting",
+    "mpc": "heli2dof.controllers.mpc:MPC",
+    "mrac": "heli2dof.controllers.mrac:MRAC",
+}
+"""The package's own controller classes (the literature baselines), by registered name;
+imported only when named."""
+
 
 def register(name: str, cls: Callable[..., Any]) -> None:
     """Make ``cls`` available as ``class = "name"`` in scenario files."""
@@ -48,7 +58,7 @@ def _entry_points() -> dict[str, metadata.EntryPoint]:
 
 def registered_names() -> list[str]:
     """Names usable as ``class = "name"``: :func:`register`-ed and entry points."""
-    return sorted({*_REGISTERED, *_entry_points()})
+    return sorted({*BUILT_IN_CLASSES, *_REGISTERED, *_entry_points()})
 
 
 def _import_file(path: Path) -> Any:
@@ -94,6 +104,8 @@ def resolve(name: str) -> Callable[..., Any]:
     if not sep:
         if name in _REGISTERED:
             return _REGISTERED[name]
+        if name in BUILT_IN_CLASSES:
+            return resolve(BUILT_IN_CLASSES[name])
         eps = _entry_points()
         if name in eps:
             try:

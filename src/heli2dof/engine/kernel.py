@@ -4,9 +4,10 @@ At sample ``k`` (``t_k = k Ts``) the sensor model measures ``x(t_k)``, the
 controller computes and clips ``V_k`` and updates its internal state, the
 actuator (:mod:`heli2dof.actuator`: delay, voltage noise, motor lag) turns it into the
 amplifier's output, and RK4 advances the plant over ``[t_k, t_k + Ts)`` in
-``substeps`` steps of ``h`` with that output held. The true parameters and the external torques are those at each RK4
-step's start, looked up by the global step index ``i = k substeps + j`` so that no
-floating-point clock can put a change one step early or late.
+``substeps`` steps of ``h`` with that output held. The true parameters and the
+external torques are those at each RK4 step's start, looked up by the global step
+index ``i = k substeps + j`` so that no floating-point clock can put a change one
+step early or late.
 
 A non-finite state or a rate above :data:`MAX_RATE_RAD_S` stops the run.
 """
@@ -199,9 +200,7 @@ def run_samples(
         out_v[k, 0], out_v[k, 1] = vp, vy
         out_mass[k, 1] = p[MASS]
         out_clipped[k, 0], out_clipped[k, 1] = cp, cy
-        ap, ay = amplifier_output(
-            actuator, k, vp, vy, actuator_noise, p[V_PITCH_MAX], p[V_YAW_MAX]
-        )
+        ap, ay = amplifier_output(actuator, k, vp, vy, actuator_noise, p[V_PITCH_MAX], p[V_YAW_MAX])
         xt, i_end, diverged = hold_voltages(
             xt, i0, i0 + substeps, ap, ay, h,
             param_rows, param_start, dist_start, dist_end, dist_torque, actuator,
@@ -296,9 +295,9 @@ def hold_sample(
     """The plant's half of sample ``k`` for a controller outside the compiled loop.
 
     Writes row ``k`` (as :func:`run_samples` does) with the clipped voltages ``vp``,
-    ``vy`` (V), holds the actuator's output for them over the sample, leaves the state at ``t_{k+1}`` in ``x``
-    and, when there is a next sample, its measurement in ``y``. Returns the RK4 step
-    index (counted from 1) after which the state diverged, or -1.
+    ``vy`` (V), holds the actuator's output for them over the sample, leaves the state
+    at ``t_{k+1}`` in ``x`` and, when there is a next sample, its measurement in ``y``.
+    Returns the RK4 step index (counted from 1) after which the state diverged, or -1.
     """
     i0 = k * substeps
     seg = 0

@@ -9,7 +9,7 @@ extra: ``pip install "heli2dof[dask]"``. This module imports it only when used.
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from types import ModuleType
 
 from heli2dof.scenario import Scenario
@@ -34,7 +34,11 @@ def require_distributed() -> ModuleType:
     return distributed
 
 
-def dask_backend(scheduler: str | None = None, local_workers: int | None = None) -> Backend:
+def dask_backend(
+    scheduler: str | None = None,
+    local_workers: int | None = None,
+    task: Callable[..., ChunkResult] = run_chunk,
+) -> Backend:
     """A back end that sends each chunk as one task to a Dask cluster.
 
     Parameters
@@ -44,6 +48,9 @@ def dask_backend(scheduler: str | None = None, local_workers: int | None = None)
     local_workers : int, optional
         Otherwise, start a ``LocalCluster`` of this many worker processes, one
         thread each, listening on 127.0.0.1 only; it is closed when the sweep ends.
+    task : callable
+        What a task runs: ``task(runs, scenarios, trajectories, 1)``; by default
+        :func:`~heli2dof.sweeps.runner.run_chunk` (``heli2dof benchmark`` passes its own).
 
     Notes
     -----
@@ -78,7 +85,7 @@ def dask_backend(scheduler: str | None = None, local_workers: int | None = None)
             raise DaskError(f"cannot reach the cluster ({exc})") from None
         try:
             futures = [
-                client.submit(run_chunk, runs, scenarios, trajectories, 1, pure=False)
+                client.submit(task, runs, scenarios, trajectories, 1, pure=False)
                 for runs, scenarios in work
             ]
             for future in distributed.as_completed(futures):

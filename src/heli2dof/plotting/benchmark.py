@@ -1,0 +1,124 @@
+"""Benchmark figures: overlaid responses per test, robustness curves, a chart per
+controller and the scores. Each is saved as PNG and SVG with the battery and the
+package version in its footer."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from heli2dof.plotting import REFERENCE_STYLE, plt
+
+FORMATS = ("png", "svg")
+
+
+def _save(fig: plt.Figure, folder: Path, stem: str, footer: str) -> Path:
+    """Save ``fig`` as ``stem.png`` and ``stem.svg`` in ``folder``; return the PNG's path."""
+    fig.text(0.99, 0.005, footer, ha="right", va="bottom", fontsize="x-small", color="0.4")
+    for fmt in FORMATS:
+        fig.savefig(
+            folder / f"{stem}.{fmt}",
+            dpi=100,
+            metadata={"Description": footer} if fmt == "png" else None,
+        )
+    plt.close(fig)
+    return folder / f"{stem}.png"
+
+
+def plot_responses(
+    test: str,
+    description: str,
+    trajectories: Mapping[str, Mapping[str, np.ndarray]],
+    folder: Path,
+    footer: str,
+) -> Path:
+    """Pitch and yaw of every controller in one test, over the reference."""
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True, layout="constrained")
+    first = next(iter(trajectories.values()))
+    for ax, axis in zip(axes, ("pitch", "yaw"), strict=True):
+        ax.plot(first["t_s"], first[f"{axis}_ref_deg"], **REFERENCE_STYLE)
+        for label, traj in trajectories.items():
+            ax.plot(traj["t_s"], traj[f"{axis}_deg"], linewidth=1.0, label=label)
+        ax.set_ylabel(f"{axis} (deg)")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize="x-small", ncol=3)
+    axes[0].set_title(f"{test}: {description}")
+    axes[1].set_xlabel("time (s)")
+    return _save(fig, folder, f"responses_{test}", footer)
+
+
+def plot_robustness(
+    curves: Mapping[str, Mapping[str, tuple[np.ndarray, np.ndarray]]],
+    titles: Mapping[str, str],
+    folder: Path,
+    footer: str,
+) -> Path:
+    """Success rate against perturbation size, one panel per robustness test.
+
+    ``curves[test][controller] = (sizes, success rates)``.
+    """
+    n = len(curves)
+    cols = min(3, n)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(4.2 * cols, 3.2 * rows), layout="constrained", squeeze=False
+    )
+    for ax, (test, by_controller) in zip(axes.flat, curves.items(), strict=False):
+        for label, (sizes, rates) in by_controller.items():
+            ax.plot(sizes, rates, marker="o", markersize=3, linewidth=1.0, label=label)
+        ax.set_title(titles[test], fontsize="small")
+        ax.set_ylim(-0.05, 1.05)
+        ax.set_ylabel("success rate")
+        ax.grid(True, alpha=0.3)
+    for ax in list(axes.flat)[n:]:
+        ax.set_visible(False)
+    axes.flat[0].legend(fontsize="x-small", ncol=2)
+    return _save(fig, folder, "robustness", footer)
+
+
+def plot_controller(
+    label: str, items: Sequence[tuple[str, float, float]], folder: Path, footer: str
+) -> Path:
+    """One controller's test scores and success rates (bars) against all controllers' mean.
+
+    ``items`` are ``(test, value, mean over controllers)``, values in [0, 1].
+    """
+    names = [i[0] for i in items]
+    values = np.array([i[1] for i in items])
+    means = np.array([i[2] for i in items])
+    fig, ax = plt.subplots(figsize=(7, 0.28 * len(items) + 1.2), layout="constrained")
+    y = np.arange(len(items))
+    ax.barh(y, values, color="tab:blue", label=label)
+    ax.scatter(means, y, color="black", marker="|", s=120, zorder=3, label="mean of all")
+    ax.set_yticks(y, names, fontsize="x-small")
+    ax.invert_yaxis()
+    ax.set_xlim(0, 1)
+    ax.set_xlabel("run score (performance tests) / success rate (robustness tests)")
+    ax.set_title(f"{label}: per test")
+    ax.legend(fontsize="x-small", loc="lower right")
+    ax.grid(True, axis="x", alpha=0.3)
+    return _save(fig, folder, f"controller_{label}", footer)
+
+
+def plot_scores(board: Sequence[Mapping[str, Any]], folder: Path, footer: str) -> Path:
+    """Robustness score against performance score, one point per controller."""
+    fig, ax = plt.subplots(figsize=(6, 4.5), layout="constrained")
+    for row in board:
+        ax.scatter(row["performance_score"], row["robustness_score"], s=30)
+        ax.annotate(
+            row["controller"],
+            (row["performance_score"], row["robustness_score"]),
+            textcoords="offset points",
+            xytext=(4, 4),
+            fontsize="small",
+        )
+    ax.set_xlabel("performance score")
+    ax.set_ylabel("robustness score")
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1.05)
+    ax.grid(True, alpha=0.3)
+    ax.set_title("scores (up and right is better)")
+    return _save(fig, folder, "scores", footer)
