@@ -10,7 +10,7 @@ import pytest
 import scipy.linalg
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from plain_loop import context, run, sine_refs
+from plain_loop import closed_loop, context, sine
 
 from heli2dof.controllers.baseline import BaselineOptionError
 from heli2dof.controllers.mpc import MPC, box_qp
@@ -53,11 +53,11 @@ def test_bad_solver_is_refused() -> None:
 @pytest.mark.parametrize("cls", BASELINES, ids=lambda c: c.NAME)
 def test_nominal_sine_pitch_rms_below_one_degree(cls) -> None:
     """10 deg sine, period 20 s, Ts = 10 ms, from the rest at -40 deg: RMS after 5 s < 1 deg."""
-    ts = 0.01
-    refs = sine_refs(3000, ts)
-    result = run(cls(), PLANT, ts, refs, np.radians([-40.0, 0.0, 0.0, 0.0]))
+    result, _ = closed_loop(cls.NAME, duration_s=30.0, sample_time_s=0.01,
+                            reference={"pitch": sine()})  # fmt: skip
+    assert result.scenario.initial.pitch_deg == -40.0
     late = result.t >= 5.0
-    error = np.degrees(refs[late, 0, 0] - result.x[late, 0])
+    error = np.degrees(result.references[late, 0, 0] - result.x[late, 0])
     assert np.sqrt(np.mean(error**2)) < 1.0
 
 
@@ -123,11 +123,16 @@ def test_sliding_variable_reaches_the_layer_within_the_reaching_time() -> None:
     """Nominal model, Ts = 1 ms: |s| <= max(|s0| - k t, phi) along the run (to one sample's
     decrease), and s enters the layer by (|s0| - phi) / k and stays there, on both axes."""
     ts = 0.001
-    smc = SlidingMode(mass_uncertainty=0.25, layer_ratio=20.0)  # a thin layer: a long reaching
-    n = 3000
-    refs = np.zeros((n, 2, 3))
-    refs[:, 0, 0], refs[:, 1, 0] = np.radians(15.0), np.radians(30.0)
-    result = run(smc, PLANT, ts, refs, np.zeros(4), step_s=0.0001)
+    result, smc = closed_loop(
+        "smc",
+        duration_s=3.0,
+        sample_time_s=ts,
+        step_s=0.0001,
+        initial={"pitch_deg": 0.0},
+        reference={"pitch": {"offset_deg": 15.0}, "yaw": {"offset_deg": 30.0}},
+        controller={"options": {"mass_uncertainty": 0.25, "layer_ratio": 20.0}},
+    )  # a thin layer: a long reaching phase
+    refs = result.references
     assert not result.clipped.any()
     e = refs[:, :, 0] - result.x[:, [0, 2]]
     de = refs[:, :, 1] - result.x[:, [1, 3]]
@@ -324,9 +329,15 @@ def test_mrac_update_makes_the_lyapunov_derivative_exactly_minus_e_squared(rng) 
 def test_mrac_learns_the_gravity_error_of_a_heavier_helicopter() -> None:
     """With m = 2.5 kg against a belief of 1.3872 kg, -Theta_hat's cos(theta) row tends to
     the voltages K^{-1} [dm g l, 0] that carry the extra weight."""
-    heavy = PLANT.replace(mass_kg=2.5)
-    mrac = MRAC()
-    run(mrac, heavy, 0.01, sine_refs(4000, 0.01), np.zeros(4), belief=PLANT)
+    _, mrac = closed_loop(
+        "mrac",
+        duration_s=40.0,
+        sample_time_s=0.01,
+        initial={"pitch_deg": 0.0},
+        plant={"mass_kg": 2.5},
+        reference={"pitch": sine()},
+        controller={"model_mass_kg": PLANT.mass_kg},
+    )
     k = np.array([[PLANT.K_pp_Nm_V, PLANT.K_py_Nm_V], [PLANT.K_yp_Nm_V, PLANT.K_yy_Nm_V]])
     expected = np.linalg.solve(k, [(2.5 - PLANT.mass_kg) * PLANT.g_m_s2 * PLANT.l_cm_m, 0.0])
     np.testing.assert_allclose(-mrac.theta[0], expected, rtol=0.05)

@@ -13,6 +13,13 @@ import numpy as np
 from heli2dof.plotting import REFERENCE_STYLE, plt
 
 FORMATS = ("png", "svg")
+MAX_POINTS = 800
+"""Samples drawn per line at most (every k-th sample): the figures stay quick to draw and
+small as SVG, with no visible change at their size."""
+
+
+def _every(n: int) -> slice:
+    return slice(None, None, max(1, -(-n // MAX_POINTS)))
 
 
 def _save(fig: plt.Figure, folder: Path, stem: str, footer: str) -> Path:
@@ -36,12 +43,15 @@ def plot_responses(
     footer: str,
 ) -> Path:
     """Pitch and yaw of every controller in one test, over the reference."""
-    fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True, layout="constrained")
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    fig.subplots_adjust(left=0.08, right=0.98, top=0.93, bottom=0.1, hspace=0.08)
     first = next(iter(trajectories.values()))
     for ax, axis in zip(axes, ("pitch", "yaw"), strict=True):
-        ax.plot(first["t_s"], first[f"{axis}_ref_deg"], **REFERENCE_STYLE)
+        k = _every(first["t_s"].size)
+        ax.plot(first["t_s"][k], first[f"{axis}_ref_deg"][k], **REFERENCE_STYLE)
         for label, traj in trajectories.items():
-            ax.plot(traj["t_s"], traj[f"{axis}_deg"], linewidth=1.0, label=label)
+            k = _every(traj["t_s"].size)
+            ax.plot(traj["t_s"][k], traj[f"{axis}_deg"][k], linewidth=1.0, label=label)
         ax.set_ylabel(f"{axis} (deg)")
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc="upper right", fontsize="x-small", ncol=3)
@@ -89,7 +99,9 @@ def plot_controller(
     names = [i[0] for i in items]
     values = np.array([i[1] for i in items])
     means = np.array([i[2] for i in items])
-    fig, ax = plt.subplots(figsize=(7, 0.28 * len(items) + 1.2), layout="constrained")
+    height = 0.22 * len(items) + 1.2
+    fig, ax = plt.subplots(figsize=(7, height))
+    fig.subplots_adjust(left=0.3, right=0.97, top=1 - 0.45 / height, bottom=0.65 / height)
     y = np.arange(len(items))
     ax.barh(y, values, color="tab:blue", label=label)
     ax.scatter(means, y, color="black", marker="|", s=120, zorder=3, label="mean of all")
@@ -105,7 +117,8 @@ def plot_controller(
 
 def plot_scores(board: Sequence[Mapping[str, Any]], folder: Path, footer: str) -> Path:
     """Robustness score against performance score, one point per controller."""
-    fig, ax = plt.subplots(figsize=(6, 4.5), layout="constrained")
+    fig, ax = plt.subplots(figsize=(5, 3.8))
+    fig.subplots_adjust(left=0.14, right=0.96, top=0.91, bottom=0.14)
     for row in board:
         ax.scatter(row["performance_score"], row["robustness_score"], s=30)
         ax.annotate(
