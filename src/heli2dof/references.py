@@ -9,12 +9,20 @@ shape          r                                 r'                r''
 ``square``     o + A if (t mod P) < P/2 else o-A  0                 0
 ``sine``       o + A sin(2 pi t / P)             A w cos(w t)      -A w^2 sin
 ``sawtooth``   o + A (2 frac(t/P) - 1)           2A/P              0
+``multisine``  o + A c sum_k sin(k w t + phi_k)  analytic          analytic
 =============  ================================  ================  ===========
 
 (``w = 2 pi / P``.) The square and sawtooth derivatives ignore the jumps, as a
-sampled controller does. An optional prefilter (critically damped, second order,
-natural frequency ``prefilter_rad_s``) smooths any shape; it is discretised by
-backward Euler at the controller's sample time and starts at rest at ``r(0)``.
+sampled controller does. The multisine sums the harmonics ``k = 1 .. H``
+(``harmonics``) of ``1/P`` with equal amplitudes and Schroeder's phases
+``phi_k = -pi k (k - 1) / H``, which keep the crest factor low; ``c`` scales its
+peak over a period to ``A`` (found on a grid of 64 points per period of the highest
+harmonic, so the true peak exceeds ``A`` by at most 0.2 %). It excites every
+harmonic by the same amount, which is what system identification wants.
+
+An optional prefilter (critically damped, second order, natural frequency
+``prefilter_rad_s``) smooths any shape; it is discretised by backward Euler at the
+controller's sample time and starts at rest at ``r(0)``.
 """
 
 from __future__ import annotations
@@ -52,6 +60,9 @@ def reference_signal(spec: ReferenceSpec, t: np.ndarray) -> np.ndarray:
         out[:, 0] = o + a * np.sin(w * t)
         out[:, 1] = a * w * np.cos(w * t)
         out[:, 2] = -a * w * w * np.sin(w * t)
+    elif spec.shape == "multisine":
+        out[:, :] = _multisine(a, period, spec.harmonics, t)
+        out[:, 0] += o
     elif spec.shape == "sawtooth":
         phase = t / period
         out[:, 0] = o + a * (2.0 * (phase - np.floor(phase)) - 1.0)
@@ -59,6 +70,24 @@ def reference_signal(spec: ReferenceSpec, t: np.ndarray) -> np.ndarray:
     else:
         raise ValueError(f"unknown reference shape {spec.shape!r}")
     return out
+
+
+MULTISINE_GRID = 64
+"""Grid points per period of the highest harmonic on which the multisine's peak is found."""
+
+
+def _multisine(amplitude: float, period: float, harmonics: int, t: np.ndarray) -> np.ndarray:
+    """``(r, r', r'')`` of the zero-offset multisine of peak ``amplitude`` (rad) at ``t`` (s)."""
+    k = np.arange(1, harmonics + 1)
+    phase = -np.pi * k * (k - 1) / harmonics
+    w = 2.0 * np.pi * k / period
+    grid = np.linspace(0.0, period, MULTISINE_GRID * harmonics, endpoint=False)
+    peak = np.abs(np.sin(np.outer(grid, w) + phase).sum(axis=1)).max()
+    arg = np.outer(t, w) + phase
+    c = amplitude / peak
+    return np.column_stack(
+        [c * np.sin(arg).sum(axis=1), c * np.cos(arg) @ w, -c * np.sin(arg) @ (w * w)]
+    )
 
 
 def prefilter(r: np.ndarray, omega_rad_s: float, ts: float) -> np.ndarray:

@@ -75,7 +75,9 @@ class Disturbance:
     yaw_torque_Nm: float = 0.0
 
 
-REFERENCE_SHAPES = ("constant", "square", "sine", "sawtooth")
+REFERENCE_SHAPES = ("constant", "square", "sine", "sawtooth", "multisine")
+MAX_HARMONICS = 1000
+"""Upper bound on a multisine's harmonics."""
 
 
 @dataclass(frozen=True)
@@ -84,7 +86,8 @@ class ReferenceSpec:
 
     ``prefilter_rad_s > 0`` passes the signal through a critically damped
     second-order filter of that natural frequency (rad/s), which gives smooth
-    r' and r'' for square waves; 0 (the default) turns it off.
+    r' and r'' for square waves; 0 (the default) turns it off. ``harmonics`` is the
+    number of harmonics of ``1 / period_s`` in a ``multisine``.
     """
 
     shape: str = "constant"
@@ -92,6 +95,7 @@ class ReferenceSpec:
     period_s: float = 20.0
     offset_deg: float = 0.0
     prefilter_rad_s: float = 0.0
+    harmonics: int = 8
 
 
 @dataclass(frozen=True)
@@ -343,9 +347,12 @@ _TOP_KEYS = (
 def _parse_reference(table: Any, key: str) -> ReferenceSpec:
     table = dict(_table(table, key))
     shape = _string(table.pop("shape", "constant"), f"{key}.shape", REFERENCE_SHAPES)
+    harmonics = _integer(table.pop("harmonics", 8), f"{key}.harmonics")
+    if not 1 <= harmonics <= MAX_HARMONICS:
+        raise ScenarioError(f"{key}.harmonics must be 1-{MAX_HARMONICS} (got {harmonics})")
     rules = {"period_s": _positive, "prefilter_rad_s": _nonnegative}
     spec = _numbers(table, ReferenceSpec, key + ".", rules)
-    return dataclasses.replace(spec, shape=shape)
+    return dataclasses.replace(spec, shape=shape, harmonics=harmonics)
 
 
 def _parse_plant(table: Any) -> tuple[PlantParams, tuple[PlantChange, ...]]:

@@ -1,0 +1,123 @@
+"""Subcommand ``heli2dof identify`` (listed in :data:`heli2dof.cli.COMMAND_MODULES`)."""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import math
+import sys
+
+
+def parse_free(text: str) -> tuple[str, ...]:
+    """The ``--free`` list: known, identifiable ``[plant]`` keys, each once."""
+    from heli2dof.cli import UsageError
+    from heli2dof.identify.fit import FREEABLE
+    from heli2dof.params import FIELDS
+
+    keys = tuple(k.strip() for k in text.split(",") if k.strip())
+    if not keys:
+        raise UsageError("--free needs at least one [plant] key")
+    for k in keys:
+        if k in FIELDS and k not in FREEABLE:
+            raise UsageError(
+                f"--free {k}: cannot be identified (the log holds the voltages after the "
+                "amplifier limits)"
+            )
+        if k not in FREEABLE:
+            close = difflib.get_close_matches(k, FREEABLE, n=1)
+            hint = f" (did you mean {close[0]}?)" if close else f" (keys: {', '.join(FREEABLE)})"
+            raise UsageError(f"--free: unknown [plant] key {k!r}{hint}")
+    duplicate = next((k for k in keys if keys.count(k) > 1), None)
+    if duplicate:
+        raise UsageError(f"--free names {duplicate} twice")
+    return keys
+
+
+def _settings(args: argparse.Namespace, step_s: float):
+    from heli2dof.cli import UsageError
+    from heli2dof.identify.fit import Settings
+
+    if not (math.isfinite(args.segment_s) and args.segment_s > 0):
+        raise UsageError(f"--segment-s must be a positive number (got {args.segment_s:g})")
+    if args.starts < 1:
+        raise UsageError(f"--starts must be at least 1 (got {args.starts})")
+    if args.seed < 0:
+        raise UsageError(f"--seed must not be negative (got {args.seed})")
+    return Settings(segment_s=args.segment_s, step_s=step_s, starts=args.starts, seed=args.seed)
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from heli2dof.cli import UsageError
+    from heli2dof.identify.fit import identify
+    from heli2dof.identify.logs import LogError, check_log, parse_column_map, read_log
+    from heli2dof.identify.report import write_reports
+    from heli2dof.outputs import staged_output
+    from heli2dof.scenario import Scenario, load_scenario
+
+    free = parse_free(args.free)
+    scenario = load_scenario(args.scenario) if args.scenario else Scenario()
+    settings = _settings(args, scenario.step_s)
+    try:
+        columns = parse_column_map(args.columns)
+        logs = [check_log(read_log(p, columns), settings.segment_s) for p in args.logs]
+        validate = [check_log(read_log(p, columns), settings.segment_s) for p in args.validate]
+    except (LogError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    try:
+        ident = identify(logs, free, scenario.plant, settings, validate)
+    except FloatingPointError:
+        raise UsageError(
+            "the model diverged from every start on these logs: check the columns and units "
+            "(--columns) and the fixed [plant] values (--scenario)"
+        ) from None
+    with staged_output(args.out) as stage:
+        write_reports(ident, stage)
+    for i, key in enumerate(ident.free):
+        lo, hi = ident.interval[i]
+        print(f"{key:<18} {ident.estimate[i]:.6g}  95 % [{lo:.6g}, {hi:.6g}]")
+    for fit in ident.fits:
+        print(f"fit {fit.log.name}: pitch {fit.fit_percent[0]:.2f} %, "
+              f"yaw {fit.fit_percent[1]:.2f} %")  # fmt: skip
+    for fit in ident.validation:
+        print(f"validation {fit.log.name}: pitch {fit.fit_percent[0]:.2f} %, "
+              f"yaw {fit.fit_percent[1]:.2f} %")  # fmt: skip
+    for w in ident.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    print(f"-> {args.out} (identified.toml, identification.json, report.html, report.md)")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``identify`` to the ``heli2dof`` command."""
+    p = subparsers.add_parser(
+        "identify",
+        help="fit the plant's parameters to logs, with confidence intervals",
+        description="Estimate the free [plant] parameters from logs (trajectory.csv of "
+        "'heli2dof hil' or 'run': the held voltages are the input, the angles the output) by "
+        "multiple shooting on the package's own equations of motion, fitting several logs "
+        "jointly from several starts. Writes DIR/identified.toml (a scenario holding the "
+        "identified plant: 'heli2dof design lqr DIR/identified.toml'), "
+        "DIR/identification.json (estimates, standard errors, 95 %% intervals, correlations, "
+        "fit %% per log and channel, cost), DIR/report.html and DIR/report.md. Parameters the "
+        "data cannot separate are named in warnings. See docs/identification.md.",
+    )
+    p.add_argument("logs", nargs="+", metavar="LOG.csv", help="logs fitted together")
+    p.add_argument("--free", required=True, metavar="KEY[,KEY...]",
+                   help="[plant] keys to estimate, e.g. J_pitch_kg_m2,K_pp_Nm_V,B_yaw_Nms_rad")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
+    p.add_argument("--scenario", metavar="FILE",
+                   help="scenario whose [plant] holds the fixed values and the first start "
+                   "(default: the manual's), and whose step_s is the RK4 step")
+    p.add_argument("--validate", action="append", default=[], metavar="LOG.csv",
+                   help="a log not fitted, compared with the identified model (repeatable)")
+    p.add_argument("--columns", metavar="MAP",
+                   help="column names of other tools' CSVs: KEY=NAME[:UNIT],... with KEY in "
+                   "t_s, pitch_rad, yaw_rad, v_pitch_V, v_yaw_V and UNIT s|ms, rad|deg, V "
+                   "(e.g. t_s=time:ms,pitch_rad=theta:deg)")
+    p.add_argument("--segment-s", type=float, default=1.0,
+                   help="length of the multiple-shooting segments (s; 1.0)")
+    p.add_argument("--starts", type=int, default=4,
+                   help="starting points: the scenario's values and a Latin hypercube within "
+                   "1/2-2 times them (4)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the starting points (0)")
+    p.set_defaults(handler=_cmd_identify)

@@ -1,0 +1,228 @@
+"""The outputs of ``heli2dof identify``: ``identified.toml``, ``identification.json``,
+``report.md`` and ``report.html`` (figures embedded), written into a folder."""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from heli2dof.identify.fit import Identification, LogFit
+from heli2dof.params import FIELDS
+
+CHANNELS = ("pitch", "yaw")
+
+
+def _num(v: float) -> float | None:
+    """A JSON number, or null for inf/NaN."""
+    return float(v) if math.isfinite(v) else None
+
+
+def _log_summary(fit: LogFit) -> dict[str, Any]:
+    lg = fit.log
+    return {
+        "file": lg.name,
+        "samples": int(lg.t.size),
+        "duration_s": lg.duration_s,
+        "segments": len(fit.segment_starts_s),
+        "fit_percent": {c: _num(v) for c, v in zip(CHANNELS, fit.fit_percent, strict=True)},
+        "residual_std_rad": {c: _num(v) for c, v in zip(CHANNELS, fit.sigma_rad, strict=True)},
+    }
+
+
+def summary(ident: Identification) -> dict[str, Any]:
+    """Everything ``identification.json`` holds (SI units of each ``[plant]`` key)."""
+    estimates = {}
+    for i, key in enumerate(ident.free):
+        base = getattr(ident.base, key)
+        est = float(ident.estimate[i])
+        estimates[key] = {
+            "value": est,
+            "std_error": _num(ident.std_error[i]),
+            "interval_95": [_num(v) for v in ident.interval[i]],
+            "interval_95_each": [_num(v) for v in ident.marginal_interval[i]],
+            "scenario_value": base,
+            "change_percent": _num(100.0 * (est / base - 1.0)) if base else None,
+        }
+    s = ident.settings
+    return {
+        "free": list(ident.free),
+        "estimates": estimates,
+        "intervals": (
+            "interval_95 holds all free parameters together with 95 % confidence "
+            "(Bonferroni); interval_95_each holds each parameter alone"
+        ),
+        "correlation": [[_num(v) for v in row] for row in ident.correlation],
+        "covariance": [[_num(v) for v in row] for row in ident.covariance],
+        "cost": ident.cost,
+        "dof": ident.dof,
+        "converged": ident.converged,
+        "iterations": ident.iterations,
+        "identifiable": ident.identifiable,
+        "at_bound": list(ident.at_bound),
+        "warnings": list(ident.warnings),
+        "logs": [_log_summary(f) for f in ident.fits],
+        "validation": [_log_summary(f) for f in ident.validation],
+        "starts": [
+            {"start": o.start, "end": o.end, "cost": _num(o.cost), "iterations": o.iterations}
+            for o in ident.starts
+        ],
+        "settings": {
+            "segment_s": s.segment_s, "step_s": s.step_s, "starts": s.starts, "seed": s.seed,
+        },  # fmt: skip
+        "plant": {k: getattr(ident.plant, k) for k in FIELDS},
+    }
+
+
+def identified_toml(ident: Identification) -> str:
+    """A scenario file holding the identified plant, for ``design lqr``, ``run`` or pasting.
+
+    ``[plant]`` has every key (free ones estimated, the others as given); the
+    ``[controller]`` tables make the controller believe the same plant, so the
+    file designs and simulates on the identified plant as it is.
+    """
+    logs = ", ".join(Path(f.log.name).name for f in ident.fits)
+    lines = [
+        f"# heli2dof identify: {', '.join(ident.free)} estimated from {logs}.",
+        "# 'heli2dof design lqr identified.toml' designs on this plant; 'heli2dof run",
+        "# identified.toml' simulates it. Copy [plant] into a scenario to simulate this rig,",
+        "# or [controller.model] (and model_mass_kg) to make a controller believe it.",
+        "# Intervals: 95 % for all estimates together (identification.json has more).",
+        'name = "identified"',
+        f'description = "plant identified from {logs}"',
+        "",
+        "[plant]",
+    ]
+    free = dict(zip(ident.free, range(len(ident.free)), strict=True))
+
+    def entry(key: str) -> str:
+        value = getattr(ident.plant, key)
+        if key in free:
+            lo, hi = ident.interval[free[key]]
+            note = f"estimated, 95 % [{lo:.6g}, {hi:.6g}]"
+        else:
+            note = "fixed"
+        return f"{key} = {value!r}  # {note}"
+
+    lines += [entry(k) for k in FIELDS]
+    lines += ["", "[controller]", f"model_mass_kg = {ident.plant.mass_kg!r}", "",
+              "[controller.model]"]  # fmt: skip
+    lines += [f"{k} = {getattr(ident.plant, k)!r}" for k in FIELDS if k != "mass_kg"]
+    return "\n".join(lines) + "\n"
+
+
+def _estimate_rows(ident: Identification) -> list[list[str]]:
+    rows = []
+    for i, key in enumerate(ident.free):
+        base = getattr(ident.base, key)
+        est, se = ident.estimate[i], ident.std_error[i]
+        lo, hi = ident.interval[i]
+        elo, ehi = ident.marginal_interval[i]
+        change = f"{100 * (est / base - 1):+.2f} %" if base else ""
+        rows.append([key, f"{est:.6g}", f"{se:.3g}", f"[{lo:.6g}, {hi:.6g}]",
+                     f"[{elo:.6g}, {ehi:.6g}]", f"{base:.6g}", change])  # fmt: skip
+    return rows
+
+
+_EST_HEAD = ["parameter", "estimate", "std. error", "95 % (all together)", "95 % (each alone)",
+             "scenario (manual)", "change"]  # fmt: skip
+_FIT_HEAD = ["log", "samples", "segments", "fit pitch", "fit yaw", "residual sd pitch (deg)",
+             "residual sd yaw (deg)"]  # fmt: skip
+
+
+def _fit_rows(fits: tuple[LogFit, ...]) -> list[list[str]]:
+    return [[Path(f.log.name).name, str(f.log.t.size), str(len(f.segment_starts_s)),
+             f"{f.fit_percent[0]:.2f} %", f"{f.fit_percent[1]:.2f} %",
+             f"{math.degrees(f.sigma_rad[0]):.3g}", f"{math.degrees(f.sigma_rad[1]):.3g}"]
+            for f in fits]  # fmt: skip
+
+
+def _md_table(head: list[str], rows: list[list[str]]) -> str:
+    out = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    out += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def _corr_rows(ident: Identification) -> list[list[str]]:
+    return [[k] + [f"{v:+.3f}" for v in row]
+            for k, row in zip(ident.free, ident.correlation, strict=True)]  # fmt: skip
+
+
+def _method(ident: Identification) -> str:
+    s = ident.settings
+    return (
+        f"Multiple shooting on the package's equations of motion: segments of {s.segment_s:g} s, "
+        f"each from its own fitted initial state, RK4 steps of at most {s.step_s:g} s, the logged "
+        f"voltages held; {s.starts} start(s); weighted least squares on the angles, weights "
+        f"from each log's and channel's residuals. Final cost {ident.cost:.6g}, "
+        f"{ident.iterations} iterations, {'converged' if ident.converged else 'NOT converged'}. "
+        "Simulated angles restart at each segment (the fit % is that of the segment simulations)."
+    )
+
+
+def write_reports(ident: Identification, folder: Path) -> list[Path]:
+    """Write the four outputs and the figures into ``folder``; return the paths."""
+    from heli2dof.plotting.identify import plot_estimates, plot_log_fit
+
+    folder = Path(folder)
+    (folder / "identified.toml").write_text(identified_toml(ident), encoding="utf-8")
+    data = summary(ident)
+    (folder / "identification.json").write_text(json.dumps(data, indent=2) + "\n")
+    figures: list[tuple[str, Path]] = [("Estimates against the scenario's values",
+                                        folder / "estimates.png")]  # fmt: skip
+    plot_estimates(ident, figures[0][1])
+    for kind, fits in (("fit", ident.fits), ("validation", ident.validation)):
+        for i, fit in enumerate(fits):
+            name = Path(fit.log.name).name
+            path = folder / f"{kind}_{i + 1}.png"
+            plot_log_fit(fit, f"{kind}: {name}", path)
+            figures.append((f"{kind.capitalize()} log {i + 1}: {name}", path))
+    warn = ident.warnings or ("none",)
+    md = [
+        "# System identification", "", _method(ident), "", "## Warnings", "",
+        *[f"- {w}" for w in warn], "", "## Estimates", "",
+        _md_table(_EST_HEAD, _estimate_rows(ident)), "", "## Correlation", "",
+        _md_table(["", *ident.free], _corr_rows(ident)), "", "## Fit per log", "",
+        _md_table(_FIT_HEAD, _fit_rows(ident.fits)), "",
+    ]  # fmt: skip
+    if ident.validation:
+        md += ["## Validation (parameters held, segment states fitted)", "",
+               _md_table(_FIT_HEAD, _fit_rows(ident.validation)), ""]  # fmt: skip
+    md += ["## Figures", ""] + [f"![{t}]({p.name})" for t, p in figures] + [""]
+    (folder / "report.md").write_text("\n".join(md), encoding="utf-8")
+    (folder / "report.html").write_text(_html(ident, figures), encoding="utf-8")
+    return [folder / n for n in ("identified.toml", "identification.json", "report.md",
+                                 "report.html")]  # fmt: skip
+
+
+def _html_table(head: list[str], rows: list[list[str]]) -> str:
+    th = "".join(f"<th>{html.escape(h)}</th>" for h in head)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>"
+                   for r in rows)  # fmt: skip
+    return f"<table><tr>{th}</tr>{body}</table>"
+
+
+def _html(ident: Identification, figures: list[tuple[str, Path]]) -> str:
+    warn = "".join(f"<li>{html.escape(w)}</li>" for w in ident.warnings) or "<li>none</li>"
+    parts = [
+        "<!doctype html><html><head><meta charset='utf-8'><title>System identification</title>",
+        "<style>body{font-family:sans-serif;max-width:1000px;margin:auto}"
+        "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #ccc;"
+        "padding:3px 8px;text-align:right}img{max-width:100%}.warn{color:#a40}</style>",
+        "</head><body><h1>System identification</h1>",
+        f"<p>{html.escape(_method(ident))}</p>",
+        f"<h2>Warnings</h2><ul class='warn'>{warn}</ul>",
+        "<h2>Estimates</h2>", _html_table(_EST_HEAD, _estimate_rows(ident)),
+        "<h2>Correlation</h2>", _html_table(["", *ident.free], _corr_rows(ident)),
+        "<h2>Fit per log</h2>", _html_table(_FIT_HEAD, _fit_rows(ident.fits)),
+    ]  # fmt: skip
+    if ident.validation:
+        parts += ["<h2>Validation</h2>", _html_table(_FIT_HEAD, _fit_rows(ident.validation))]
+    for title, path in figures:
+        data = base64.b64encode(path.read_bytes()).decode()
+        parts.append(f"<h2>{html.escape(title)}</h2><img src='data:image/png;base64,{data}'>")
+    parts.append("</body></html>")
+    return "\n".join(parts)
