@@ -49,8 +49,11 @@ class Excitation:
         Peaks of the multisine references (deg); pitch is about ``pitch_offset_deg``.
     pitch_offset_deg : float
         Centre of the pitch reference (deg).
-    pitch_period_s, yaw_period_s : float
-        Periods of the multisines (s): the lowest frequency is ``1 / period``.
+    pitch_period_s, yaw_period_s : float or None
+        Periods of the multisines (s): the lowest frequency is ``1 / period``. By
+        default the duration and twice the duration, so that nothing repeats within
+        the log: a repeated trajectory repeats its quantisation errors too, which
+        the fit would then count twice as independent evidence.
     max_frequency_hz : float
         The highest harmonic (Hz).
     """
@@ -60,9 +63,14 @@ class Excitation:
     pitch_amplitude_deg: float = 15.0
     yaw_amplitude_deg: float = 40.0
     pitch_offset_deg: float = 0.0
-    pitch_period_s: float = 10.0
-    yaw_period_s: float = 20.0
+    pitch_period_s: float | None = None
+    yaw_period_s: float | None = None
     max_frequency_hz: float = 1.0
+
+    @property
+    def periods_s(self) -> tuple[float, float]:
+        """The pitch and yaw periods in force (s)."""
+        return (self.pitch_period_s or self.duration_s, self.yaw_period_s or 2 * self.duration_s)
 
 
 def _harmonics(period_s: float, max_hz: float) -> int:
@@ -92,14 +100,15 @@ def excitation_toml(base: Scenario, ex: Excitation) -> str:
     init = base.initial
     lines += table("initial", {"pitch_deg": init.pitch_deg, "yaw_deg": init.yaw_deg})
     lines += table("plant", {k: getattr(plant, k) for k in plant.__dataclass_fields__})
+    pitch_period, yaw_period = ex.periods_s
     lines += table("reference.pitch", {
         "shape": "multisine", "amplitude_deg": ex.pitch_amplitude_deg,
-        "offset_deg": ex.pitch_offset_deg, "period_s": ex.pitch_period_s,
-        "harmonics": _harmonics(ex.pitch_period_s, ex.max_frequency_hz),
+        "offset_deg": ex.pitch_offset_deg, "period_s": pitch_period,
+        "harmonics": _harmonics(pitch_period, ex.max_frequency_hz),
     })  # fmt: skip
     lines += table("reference.yaw", {
         "shape": "multisine", "amplitude_deg": ex.yaw_amplitude_deg,
-        "period_s": ex.yaw_period_s, "harmonics": _harmonics(ex.yaw_period_s, ex.max_frequency_hz),
+        "period_s": yaw_period, "harmonics": _harmonics(yaw_period, ex.max_frequency_hz),
     })  # fmt: skip
     lines += table("controller", {"pitch": "lqr", "yaw": "lqr",
                                   "model_mass_kg": ctrl.model_mass_kg})  # fmt: skip
@@ -171,6 +180,8 @@ def _cmd_excite(args: argparse.Namespace) -> int:
     for name in Excitation.__dataclass_fields__:
         v = getattr(args, name)
         flag = "--" + name.replace("_", "-")
+        if v is None:
+            continue
         if not math.isfinite(v) or (v <= 0 and name != "pitch_offset_deg"):
             raise UsageError(f"{flag} must be a positive number (got {v:g})")
         values[name] = v
@@ -214,6 +225,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     d = Excitation()
     for name in Excitation.__dataclass_fields__:
         flag = "--" + name.replace("_", "-")
-        p.add_argument(flag, type=float, default=getattr(d, name), dest=name,
-                       help=f"({getattr(d, name):g})")
+        default = getattr(d, name)
+        shown = {"pitch_period_s": "the duration", "yaw_period_s": "twice the duration"}
+        p.add_argument(flag, type=float, default=default, dest=name,
+                       help=f"({shown.get(name) or f'{default:g}'})")
     p.set_defaults(handler=_cmd_excite)

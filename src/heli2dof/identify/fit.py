@@ -329,7 +329,9 @@ def levenberg_marquardt(
         trial = evaluate(problem, u_new, x_new, jacobian=False)
         gain = (ev.cost - trial.cost) / predicted if predicted > 0 else -1.0
         if trial.cost < ev.cost and gain > 0:
-            small = np.max(np.abs(u_new - u), initial=0.0) < 1e-10 * (1 + np.max(np.abs(u)))
+            small = np.max(np.abs(u_new - u), initial=0.0) < 1e-10 * (
+                1 + np.max(np.abs(u), initial=0.0)
+            ) and np.max(np.abs(dx)) < 1e-12
             flat = ev.cost - trial.cost < 1e-12 * ev.cost
             u, x = u_new, x_new
             ev = evaluate(problem, u, x, jacobian=True)

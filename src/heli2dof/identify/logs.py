@@ -9,7 +9,8 @@ are not used: on the rig they are filtered derivatives of the encoder angles
 (delayed by the filter), so the fit treats the rates as unknown states instead.
 
 CSV files of other tools are read through a column map (:func:`parse_column_map`).
-Every problem with a log is a :class:`LogError` naming the file and the problem.
+Every problem with a log is a :class:`LogError` naming the file, the problem and its
+line in the file (the header is line 1).
 """
 
 from __future__ import annotations
@@ -128,12 +129,12 @@ def check_log(log: Log, min_duration_s: float) -> Log:
     if bad.any():
         row = int(np.argmax(bad.any(axis=1)))
         cols = [REQUIRED[i] for i in np.flatnonzero(bad[row])]
-        raise LogError(f"{name}: row {row + 1} has a missing or non-finite {', '.join(cols)}")
+        raise LogError(f"{name}: line {row + 2} has a missing or non-finite {', '.join(cols)}")
     steps = np.diff(t)
     if not (steps > 0).all():
         k = int(np.argmax(steps <= 0))
         raise LogError(
-            f"{name}: t_s is not increasing at row {k + 2} ({t[k]:g} s then {t[k + 1]:g} s)"
+            f"{name}: t_s is not increasing at line {k + 3} ({t[k]:g} s then {t[k + 1]:g} s)"
         )
     if log.duration_s < min_duration_s:
         raise LogError(
@@ -197,7 +198,7 @@ def read_log(path: str | Path, columns: ColumnMap | None = None) -> Log:
                 data[r, c] = float(field) if field else math.nan
             except ValueError:
                 raise LogError(
-                    f"{path}: row {r + 1} column {header[i]}: {field!r} is not a number"
+                    f"{path}: line {r + 2} column {header[i]}: {field!r} is not a number"
                 ) from None
     data *= np.array([columns.factors[k] for k in REQUIRED])
     return Log(name=str(path), t=data[:, 0], angles=data[:, 1:3], voltages=data[:, 3:5])
