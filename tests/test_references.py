@@ -27,7 +27,7 @@ def test_sawtooth_ramps_with_slope_2a_over_p() -> None:
     assert np.all(r[:, 2] == 0.0)
 
 
-@pytest.mark.parametrize("shape", ["sine", "sawtooth", "constant"])
+@pytest.mark.parametrize("shape", ["sine", "sawtooth", "constant", "multisine"])
 def test_derivatives_match_finite_differences(shape: str) -> None:
     spec = ReferenceSpec(shape=shape, amplitude_deg=12.0, period_s=7.0, offset_deg=-3.0)
     t = np.linspace(0.3, 3.0, 50)  # away from the sawtooth's jump at t = 7
@@ -60,3 +60,16 @@ def test_prefilter_off_by_default_and_on_request() -> None:
     )
     assert np.max(np.abs(np.diff(smooth[:, 0]))) < 0.5 * np.max(np.abs(np.diff(raw[:, 0])))
     assert np.any(smooth[:, 1] != 0.0)
+
+
+def test_multisine_peak_spectrum_and_phases() -> None:
+    """Peak A over a period, equal lines at the harmonics 1..H of 1/P and nothing else."""
+    spec = ReferenceSpec(shape="multisine", amplitude_deg=12.0, period_s=8.0, harmonics=10,
+                         offset_deg=2.0)  # fmt: skip
+    n = 8192
+    t = np.arange(n) * 8.0 / n
+    r = reference_signal(spec, t)[:, 0]
+    assert np.degrees(np.abs(r - np.radians(2.0)).max()) == pytest.approx(12.0, rel=2e-3)
+    lines = np.abs(np.fft.rfft(r - r.mean())) / (n / 2)
+    np.testing.assert_allclose(lines[1:11], lines[1], rtol=1e-9)
+    assert lines[11:].max() < 1e-9 * lines[1]

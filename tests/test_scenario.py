@@ -81,6 +81,8 @@ BAD = [
     ({"controller": {"yaw": "aibs"}}, "controller.yaw must be one of"),
     ({"reference": {"pitch": {"shape": "triangle"}}}, "reference.pitch.shape must be one of"),
     ({"reference": {"yaw": {"period_s": 0.0}}}, "reference.yaw.period_s must be positive"),
+    ({"reference": {"yaw": {"harmonics": 0}}}, "reference.yaw.harmonics must be 1-1000"),
+    ({"reference": {"yaw": {"harmonics": 2.5}}}, "reference.yaw.harmonics must be a whole"),
     ({"controller": {"lqr": {"q": [1, 2, 3]}}}, "controller.lqr.q must be a list of 6 numbers"),
     ({"controller": {"lqr": {"r": [1, 0]}}}, "controller.lqr.r[1] must be positive"),
     ({"controller": {"backstepping": {"c1": -1.0}}}, "controller.backstepping.c1 must be positive"),
