@@ -5,11 +5,11 @@ At sample ``k`` the runner takes the encoder counts of the board's timed read
 the encoder model's :func:`~heli2dof.sensors.counts_angle` (origin = the scenario's
 initial angles, counts per revolution from its ``[sensor]`` table), estimates the
 rates with the same filter as the measurement model
-(:func:`~heli2dof.sensors.filtered_rates`), runs the scenario's
-:class:`~heli2dof.controllers.ControllerPair` on that measurement and the
-reference at ``t_k = k Ts`` (:func:`~heli2dof.references.reference_samples`), and
-writes the voltages. So the loop is the simulator's with the plant replaced by the
-board, whatever the scenario's ``[sensor] model`` says (a board only has encoders).
+(:func:`~heli2dof.sensors.filtered_rates`), runs the scenario's controller on that
+measurement and the reference at ``t_k = k Ts``
+(:func:`~heli2dof.references.reference_samples`), and writes the voltages. So the
+loop is the simulator's with the plant replaced by the board, whatever the
+scenario's ``[sensor] model`` says (a board only has encoders).
 
 Timing. Deadlines are absolute, ``t_first + k Ts`` on :func:`time.perf_counter`
 from the start of sample 0, so errors do not accumulate. A sample's *start* is when
@@ -20,9 +20,10 @@ late loop is not made to skip samples; it catches up.
 
 Safety. Both voltages go to 0 V and the run stops, with :class:`Interlock` naming
 the reason, when a measured pitch or rate leaves the limits, a value is not finite,
-the board fails or stops answering, the controller raises, or SIGINT/SIGTERM
-arrives. Whatever happens, the last command is 0 V (``try``/``finally``) and the log
-holds its header and complete rows only.
+the board fails or stops answering, the controller raises or returns a non-finite
+value or the wrong shape, or SIGINT/SIGTERM arrives. Whatever happens, the last
+command is 0 V (``try``/``finally``) and the log holds its header and complete rows
+only.
 
 Outputs. ``trajectory.csv`` has the simulator's columns
 (:data:`~heli2dof.engine.result.CSV_COLUMNS`): ``t_s`` is ``k Ts``, the angles and
@@ -52,8 +53,8 @@ from typing import Any, TextIO
 import numpy as np
 
 from heli2dof.boards.base import Board, BoardError, freeze_heap
-from heli2dof.controllers.layout import MASS_HAT
-from heli2dof.controllers.pair import ControllerPair
+from heli2dof.controllers.interface import ControllerError
+from heli2dof.engine.loop import controller_sample
 from heli2dof.engine.result import CSV_COLUMNS, format_row
 from heli2dof.engine.simulate import kernel_inputs
 from heli2dof.params import MASS, V_PITCH_MAX, V_YAW_MAX
@@ -263,13 +264,12 @@ class RealtimeRun:
         self._s_cfg, self._s_state = inputs.sensor_cfg, inputs.sensor_state
         c = self._s_cfg
         self._encoders = (c[S_PITCH0], c[S_Q_PITCH], c[S_YAW0], c[S_Q_YAW])
-        self.controller = ControllerPair(
-            scenario.controller, scenario.plant, scenario.sample_time_s
-        )
-        scratch = ControllerPair(scenario.controller, scenario.plant, scenario.sample_time_s)
+        self.controller = controller_sample(scenario)
         x = (counts_angle(0, *self._encoders[:2]), 0.0, counts_angle(0, *self._encoders[2:]), 0.0)
         filtered_rates(self._s_cfg, self._s_state.copy(), x[0], x[2], False)
-        scratch.step(x, self._refs[0], (1.0, 1.0))
+        if not scenario.controller.is_class:  # a class's step may keep state: not called here
+            controller_sample(scenario)(0.0, np.array(x), self._refs[0], (1.0, 1.0))
+        self._refs.setflags(write=False)
         freeze_heap()
 
     def _sample(self, k: int, counts: tuple[int, int]) -> tuple[tuple, np.ndarray, np.ndarray]:
@@ -283,11 +283,18 @@ class RealtimeRun:
         seg = np.searchsorted(self._starts, k * self.scenario.substeps, side="right") - 1
         p = self._rows[seg]
         ctrl = self.controller
-        mass_hat = ctrl.state[MASS_HAT] if ctrl.adaptive else math.nan
+        mass_hat = ctrl.mass_hat
+        y = np.array(x)
+        y.setflags(write=False)
         try:
-            v, _ = ctrl.step(x, refs[k], (p[V_PITCH_MAX], p[V_YAW_MAX]))
+            vp, vy, _, _ = ctrl(
+                k * self.scenario.sample_time_s, y, refs[k], (p[V_PITCH_MAX], p[V_YAW_MAX])
+            )
+        except ControllerError as exc:  # a class's step raised, or returned NaN or a bad shape
+            raise Interlock(str(exc)) from None
         except Exception as exc:  # any controller failure stops the motors
             raise Interlock(f"controller raised {type(exc).__name__}: {exc}") from None
+        v = np.array([vp, vy])
         if not np.isfinite(v).all():
             raise Interlock(f"non-finite voltages {tuple(v)}")
         t = k * self.scenario.sample_time_s

@@ -26,6 +26,8 @@ from heli2dof.controllers.interface import (
     checked_signals,
     checked_voltages,
 )
+from heli2dof.controllers.layout import MASS_HAT
+from heli2dof.controllers.pair import ControllerPair
 from heli2dof.engine.kernel import hold_sample, measure_into, run_samples
 from heli2dof.engine.result import SimulationResult
 from heli2dof.engine.simulate import allocate_outputs, kernel_inputs
@@ -103,6 +105,7 @@ class PythonSample:
         self._signals = getattr(controller, "signals", None)
         self.signal_names: tuple[str, ...] | None = None
         self.signal_rows: list[list[float]] = []
+        self.mass_hat = math.nan
 
     def __call__(
         self, t_s: float, y: np.ndarray, ref: np.ndarray, v_max: tuple[float, float]
@@ -142,6 +145,37 @@ class PythonSample:
             return {}
         table = np.array(self.signal_rows[:n_rows], dtype=np.float64).reshape(n_rows, -1)
         return {name: table[:, j] for j, name in enumerate(self.signal_names)}
+
+
+class BuiltinSample:
+    """One sample of the built-in laws outside the kernel: the kernel's own compiled step.
+
+    Same call and return as :class:`PythonSample`; :attr:`mass_hat` is the estimate the
+    sample uses (NaN when the pitch law has none).
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.pair = ControllerPair(scenario.controller, scenario.plant, scenario.sample_time_s)
+
+    @property
+    def mass_hat(self) -> float:
+        """The mass estimate of the next sample (kg), NaN without one."""
+        return float(self.pair.state[MASS_HAT]) if self.pair.adaptive else math.nan
+
+    def __call__(
+        self, t_s: float, y: np.ndarray, ref: np.ndarray, v_max: tuple[float, float]
+    ) -> tuple[float, float, bool, bool]:
+        """Clipped voltages (V) and whether each was clipped."""
+        v, (cp, cy) = self.pair.step(y, ref, v_max)
+        return float(v[0]), float(v[1]), cp, cy
+
+
+def controller_sample(scenario: Scenario) -> BuiltinSample | PythonSample:
+    """A fresh per-sample callable ``(t_s, y, ref, v_max) -> (v_p, v_y, clipped_p, clipped_y)``
+    of ``scenario``'s controller, built-in or a class (what the real-time runner calls)."""
+    if scenario.controller.is_class:
+        return PythonSample(build_controller(scenario), controller_label(scenario))
+    return BuiltinSample(scenario)
 
 
 class ClosedLoop:

@@ -12,7 +12,7 @@ import pyarrow as pa
 
 from heli2dof.plotting import plt
 from heli2dof.sweeps.spec import SweepSpec
-from heli2dof.sweeps.summary import PITCH_RMS, YAW_RMS, settings
+from heli2dof.sweeps.summary import PITCH_RMS, YAW_RMS, diverged_runs, failed_runs, settings
 
 
 def _positions(values: list[Any]) -> tuple[np.ndarray, list[str] | None]:
@@ -33,15 +33,16 @@ def plot_sweep(table: pa.Table, spec: SweepSpec, folder: str | Path) -> list[Pat
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     groups = settings(table, spec)
-    diverged = table.column("diverged").to_numpy(zero_copy_only=False)
+    diverged = diverged_runs(table)
+    ran = ~failed_runs(table)  # a failed run has no metrics to draw
     paths = []
     for key in spec.varied_keys:
         x, labels = _positions(table.column(key).to_pylist())
         fig, axes = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
         for ax, metric, title in zip(axes, (PITCH_RMS, YAW_RMS), ("pitch", "yaw"), strict=True):
-            y = table.column(metric).to_numpy(zero_copy_only=False)
+            y = table.column(metric).to_numpy(zero_copy_only=False).astype(float)
             for setting, rows in groups:
-                ok = rows[~diverged[rows]]
+                ok = rows[~diverged[rows] & ran[rows]]
                 name = ", ".join(f"{k.split('.')[-1]}={v}" for k, v in setting.items())
                 ax.plot(x[ok], y[ok], ".", alpha=0.6, label=name or None)
             if diverged.any():

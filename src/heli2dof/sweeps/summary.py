@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 
 from heli2dof.sweeps.spec import SweepSpec
 
@@ -38,11 +39,22 @@ def settings(table: pa.Table, spec: SweepSpec) -> list[tuple[dict[str, Any], np.
     ]
 
 
+def diverged_runs(table: pa.Table) -> np.ndarray:
+    """Boolean per row: the run diverged (a failed run, with no metrics, did not)."""
+    return pc.fill_null(table.column("diverged"), False).to_numpy(zero_copy_only=False)
+
+
+def failed_runs(table: pa.Table) -> np.ndarray:
+    """Boolean per row: the run's controller failed (its ``error`` says why)."""
+    if "error" not in table.column_names:
+        return np.zeros(table.num_rows, dtype=bool)
+    return pc.is_valid(table.column("error")).to_numpy(zero_copy_only=False)
+
+
 def is_success(table: pa.Table, spec: SweepSpec) -> np.ndarray:
-    """Boolean per row: did not diverge and pitch RMS error <= the threshold."""
-    diverged = table.column("diverged").to_numpy(zero_copy_only=False)
-    rms = table.column(PITCH_RMS).to_numpy(zero_copy_only=False)
-    return ~diverged & (rms <= spec.success_pitch_rms_deg)
+    """Boolean per row: ran, did not diverge and pitch RMS error <= the threshold."""
+    rms = table.column(PITCH_RMS).to_numpy(zero_copy_only=False).astype(float)
+    return ~diverged_runs(table) & ~failed_runs(table) & (rms <= spec.success_pitch_rms_deg)
 
 
 def _fmt(value: Any) -> str:
@@ -54,7 +66,10 @@ def _stat(values: np.ndarray, how) -> str:
 
 
 def _worst(table: pa.Table, rows: np.ndarray) -> int:
-    diverged = table.column("diverged").to_numpy(zero_copy_only=False)[rows]
+    failed = failed_runs(table)[rows]
+    if failed.any():
+        return int(rows[failed][0])
+    diverged = diverged_runs(table)[rows]
     if diverged.any():
         at = table.column("diverged_at_s").to_numpy(zero_copy_only=False)[rows]
         return int(rows[diverged][np.argmin(at[diverged])])
@@ -65,9 +80,9 @@ def summary_markdown(table: pa.Table, spec: SweepSpec) -> str:
     """The text of ``summary.md``."""
     keys = controller_keys(spec)
     success = is_success(table, spec)
-    diverged = table.column("diverged").to_numpy(zero_copy_only=False)
-    pitch = table.column(PITCH_RMS).to_numpy(zero_copy_only=False)
-    yaw = table.column(YAW_RMS).to_numpy(zero_copy_only=False)
+    diverged, failed = diverged_runs(table), failed_runs(table)
+    pitch = table.column(PITCH_RMS).to_numpy(zero_copy_only=False).astype(float)
+    yaw = table.column(YAW_RMS).to_numpy(zero_copy_only=False).astype(float)
     varied = [f"`{k}` ({len(v)} values)" for k, v in spec.grid]
     varied += [f"`{r.key}` ({r.describe()})" for r in spec.random]
     lines = [
@@ -78,17 +93,20 @@ def summary_markdown(table: pa.Table, spec: SweepSpec) -> str:
         "",
         "A run **succeeds** when it does not diverge and its pitch RMS tracking error is "
         f"at most **{spec.success_pitch_rms_deg:g} deg** (`success_pitch_rms_deg`). Medians "
-        "and worst cases (RMS errors in deg) are over the runs that did not diverge.",
+        "and worst cases (RMS errors in deg) are over the runs that did not diverge; a "
+        "*failed* run is one whose controller raised or returned a bad value (its row's "
+        "`error` says why).",
         "",
     ]
-    header = [*(f"`{k}`" for k in keys), "runs", "success", "diverged"]
+    header = [*(f"`{k}`" for k in keys), "runs", "success", "diverged", "failed"]
     header += ["pitch RMS median", "pitch RMS worst", "yaw RMS median", "yaw RMS worst"]
     lines += ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
     worst_lines = []
     for setting, rows in settings(table, spec):
-        ok = rows[~diverged[rows]]
+        ok = rows[~diverged[rows] & ~failed[rows]]
         cells = [_fmt(v) for v in setting.values()]
         cells += [str(rows.size), f"{success[rows].mean():.1%}", str(int(diverged[rows].sum()))]
+        cells += [str(int(failed[rows].sum()))]
         cells += [_stat(pitch[ok], np.median), _stat(pitch[ok], np.max)]
         cells += [_stat(yaw[ok], np.median), _stat(yaw[ok], np.max)]
         lines.append("| " + " | ".join(cells) + " |")
@@ -96,11 +114,12 @@ def summary_markdown(table: pa.Table, spec: SweepSpec) -> str:
         row = {name: table.column(name)[worst].as_py() for name in table.column_names}
         label = ", ".join(f"{k} = {_fmt(v)}" for k, v in setting.items()) or "all runs"
         params = ", ".join(f"`{k}` = {_fmt(row[k])}" for k in spec.varied_keys if k not in keys)
-        outcome = (
-            f"diverged at {row['diverged_at_s']:.3f} s"
-            if row["diverged"]
-            else f"pitch RMS {row[PITCH_RMS]:.3f} deg, yaw RMS {row[YAW_RMS]:.3f} deg"
-        )
+        if row.get("error"):
+            outcome = f"failed: {row['error']}"
+        elif row["diverged"]:
+            outcome = f"diverged at {row['diverged_at_s']:.3f} s"
+        else:
+            outcome = f"pitch RMS {row[PITCH_RMS]:.3f} deg, yaw RMS {row[YAW_RMS]:.3f} deg"
         params = params or "base values"
         worst_lines.append(f"- {label}: run {row['run']} (seed {row['seed']}): {params}; {outcome}")
     lines += ["", "## Worst run of each setting", "", *worst_lines, ""]
