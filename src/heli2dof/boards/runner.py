@@ -267,9 +267,11 @@ class RealtimeRun:
         self.controller = controller_sample(scenario)
         x = (counts_angle(0, *self._encoders[:2]), 0.0, counts_angle(0, *self._encoders[2:]), 0.0)
         filtered_rates(self._s_cfg, self._s_state.copy(), x[0], x[2], False)
-        if not scenario.controller.is_class:  # a class's step may keep state: not called here
+        if scenario.controller.is_class:  # its step sees read-only arrays, as in the simulator
+            self._refs = self._refs.copy()
+            self._refs.setflags(write=False)
+        else:  # compile or load the built-in step now (a class's step may keep state)
             controller_sample(scenario)(0.0, np.array(x), self._refs[0], (1.0, 1.0))
-        self._refs.setflags(write=False)
         freeze_heap()
 
     def _sample(self, k: int, counts: tuple[int, int]) -> tuple[tuple, np.ndarray, np.ndarray]:
