@@ -7,8 +7,8 @@ the same closed loop (the 60 s square-wave scenario below, which starts on the s
 had an active limit (the others take the unconstrained minimiser, a matrix product),
 and the ratio of the two solvers measured in the same run. Times are the thread's CPU
 time (``time.thread_time``): on a shared machine the wall clock of one sample also
-counts the time the process waits for a core, which says nothing about the solver. Both solvers are checked to
-give the same trajectory.
+counts the time the process waits for a core, which says nothing about the solver.
+Both solvers are checked to give the same trajectory.
 
 Run: ``.venv/bin/python benchmarks/bench_mpc.py``
 """

@@ -68,7 +68,7 @@ class BaselineOptionError(ValueError):
 class Baseline:
     """Options of a baseline controller: defaults, validation, description.
 
-    Subclasses set :attr:`NAME`, :attr:`SUMMARY` and :attr:`OPTIONS` (name -> default;
+    Subclasses set :attr:`NAME` and :attr:`OPTIONS` (name -> default;
     every option is a positive number unless its default is a bool or a string,
     and :attr:`CHOICES` lists a string option's values).
 
@@ -84,7 +84,6 @@ class Baseline:
     """
 
     NAME: ClassVar[str] = ""
-    SUMMARY: ClassVar[str] = ""
     OPTIONS: ClassVar[Mapping[str, Any]] = {}
     CHOICES: ClassVar[Mapping[str, tuple[str, ...]]] = {}
 
@@ -123,9 +122,3 @@ class Baseline:
         if not (math.isfinite(value) and value > 0):
             raise BaselineOptionError(f"{where} must be positive and finite (got {value!r})")
         return float(value)
-
-    @classmethod
-    def describe(cls) -> str:
-        """One line: the summary and the options with their defaults."""
-        opts = ", ".join(f"{k}={v!r}" for k, v in cls.OPTIONS.items())
-        return f"{cls.SUMMARY} Options: {opts}."

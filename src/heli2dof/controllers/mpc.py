@@ -222,10 +222,9 @@ def box_mpc_step(
 
 
 class MPC(Baseline):
-    """Linear MPC with hard voltage limits on the LQR+I model (module doc)."""
+    """Linear MPC on the LQR+I model with the voltage limits as hard constraints (baseline)."""
 
     NAME = "mpc"
-    SUMMARY = "Linear MPC on the integral-augmented model, hard voltage limits, warm-started."
     OPTIONS = {
         "horizon_s": 0.25,
         "max_steps": 25,

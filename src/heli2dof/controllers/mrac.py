@@ -107,10 +107,9 @@ def mrac_step(
 
 
 class MRAC(Baseline):
-    """LQR+I with a model-reference adaptive augmentation (module doc)."""
+    """Quanser's LQR+I with a model-reference adaptive augmentation (baseline)."""
 
     NAME = "mrac"
-    SUMMARY = "LQR+I with model-reference adaptive augmentation (Lavretsky & Wise)."
     OPTIONS = {"gamma": 300.0, "theta_max_V": 20.0}
 
     def reset(self, context: Any) -> None:

@@ -147,10 +147,9 @@ def pid_step(
 
 
 class PID(Baseline):
-    """PID per axis, gravity feed-forward, filtered derivative, pole placement (module doc)."""
+    """PID per axis with gravity feed-forward and a filtered derivative, placed poles (baseline)."""
 
     NAME = "pid"
-    SUMMARY = "PID per axis with gravity feed-forward and a filtered derivative, pole placement."
     OPTIONS = {
         "bandwidth_pitch_rad_s": 4.0,
         "bandwidth_yaw_rad_s": 2.0,

@@ -20,8 +20,8 @@ rejected while ``|d| < k`` outside the layer; inside, the integral removes a
 constant one.
 
 Default gains (the rule): ``lambda`` = ``bandwidth_*_rad_s``; ``k = F + eta`` where ``F``
-bounds the acceleration error of a mass error of ``mass_uncertainty`` (a fraction)
-at zero pitch, ``F = mass_uncertainty m g l / (J_{eq,p} + m l^2)`` (applied to both
+bounds the acceleration error of a mass error of ``mass_uncertainty`` (a fraction;
+default 1, the mass may double, which covers the paper's +80 % step) at zero pitch, ``F = mass_uncertainty m g l / (J_{eq,p} + m l^2)`` (applied to both
 axes), and ``eta`` = ``reaching_rate`` (rad/s^2, the least rate at which ``|s|`` falls
 under that error); the layer's width gives its dynamics the bandwidth ``layer_ratio``
 x ``lambda``: ``phi = k / (layer_ratio lambda)``.
@@ -77,10 +77,9 @@ def sliding_mode_step(
 
 
 class SlidingMode(Baseline):
-    """Boundary-layer sliding mode with an integral sliding surface on both axes (module doc)."""
+    """Sliding mode with a boundary layer and an integral surface on both axes (baseline)."""
 
     NAME = "smc"
-    SUMMARY = "Sliding mode with a boundary layer and an integral surface (Slotine & Li)."
     OPTIONS = {
         "bandwidth_pitch_rad_s": 3.0,
         "bandwidth_yaw_rad_s": 2.0,

@@ -72,10 +72,9 @@ def super_twisting_step(
 
 
 class SuperTwisting(Baseline):
-    """Super-twisting sliding mode on both axes (module doc)."""
+    """Super-twisting second-order sliding mode on both axes (baseline)."""
 
     NAME = "sta"
-    SUMMARY = "Super-twisting second-order sliding mode (Levant; Moreno & Osorio gains)."
     OPTIONS = {
         "bandwidth_pitch_rad_s": 3.0,
         "bandwidth_yaw_rad_s": 2.0,
