@@ -143,9 +143,12 @@ def robustness_curves(
             ok = np.array([not r["failed"] for r in mine], dtype=float)
             grid = np.unique(sizes)
             curves[family][controller] = (grid, np.array([ok[sizes == s].mean() for s in grid]))
-        keys = ", ".join(dict.fromkeys(k for t in tests for k in t.keys))
-        unit = "|relative error|" if relative else keys
-        titles[family] = f"{family}: {tests[0].description}\n(against {unit})"
+        keys = list(dict.fromkeys(k.split(".")[-1] for t in tests for k in t.keys))
+        if tests[0].kind == "monte_carlo":
+            against = f"{len(keys)} parameters drawn together, spread"
+        else:
+            against = "|relative error|" if relative else ", ".join(keys)
+        titles[family] = f"{family}\n(against {against})"
     return curves, titles
 
 
