@@ -34,6 +34,7 @@ near-null direction of the correlation matrix) is named in a warning.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -174,8 +175,7 @@ class Problem:
 
     def subset(self, segments: np.ndarray) -> Problem:
         """The same problem restricted to some segments (for the multi-start stage)."""
-        sub = object.__new__(Problem)
-        sub.__dict__.update(self.__dict__)
+        sub = copy.copy(self)
         sub.seg_start, sub.seg_end = self.seg_start[segments], self.seg_end[segments]
         sub.seg_log = self.seg_log[segments]
         return sub
@@ -233,7 +233,7 @@ def evaluate(problem: Problem, u: np.ndarray, x0s: np.ndarray, jacobian: bool) -
     n = problem.y.shape[0]
     pred = np.full((n, 2), np.nan)
     args = (problem.v, problem.n_sub, problem.h, problem.seg_start, problem.seg_end)
-    n_dir = problem.free.__len__() + N_SEG_STATES
+    n_dir = len(problem.free) + N_SEG_STATES
     jac = None
     if jacobian:
         jac = np.zeros((n, 2, n_dir))
@@ -364,8 +364,9 @@ def update_sigma(problem: Problem, state: FitState) -> float:
     n_unknown = len(problem.free) + N_SEG_STATES * problem.n_segments
     shrink = max(1.0 - n_unknown / n_res, 1e-3)
     counts = np.array([[mask[rows].sum()] * 2 for rows in problem.log_rows])
-    sigma = np.sqrt(channel_rss(problem, raw) / (counts * shrink))
-    sigma = np.maximum(sigma, SIGMA_FLOOR_RAD)
+    with np.errstate(divide="ignore", invalid="ignore"):  # a log without segments: NaN
+        sigma = np.sqrt(channel_rss(problem, raw) / (counts * shrink))
+    sigma = np.where(counts > 0, np.maximum(sigma, SIGMA_FLOOR_RAD), problem.sigma)
     change = float(np.max(np.abs(sigma / problem.sigma - 1.0)))
     problem.sigma = sigma
     return change
@@ -474,23 +475,31 @@ class Identification:
 
 
 def _stage_one(problem: Problem, settings: Settings) -> tuple[np.ndarray, list[StartOutcome]]:
-    """Fit every start on a subset of segments; return the best scaled parameters and all."""
+    """Fit every start on a subset of segments; return the best scaled parameters and all.
+
+    The weights of ``problem`` are set from the best start's residuals (where the
+    subset holds a log), so that the refinement starts near its final weighting.
+    """
     starts = start_points(problem, settings.starts, settings.seed)
     if len(starts) == 1:
         return starts[0], []
     pick = np.unique(np.linspace(0, problem.n_segments - 1, STAGE1_SEGMENTS).round().astype(int))
     sub = problem.subset(pick)
     x_init = problem.initial_states()[pick]
-    outcomes, best, best_cost = [], starts[0], math.inf
+    outcomes, best = [], None
     for u0 in starts:
         state = levenberg_marquardt(sub, u0, x_init, settings.max_iterations // 2)
         outcomes.append(StartOutcome(
             start=_named(problem, u0), end=_named(problem, state.u), cost=state.cost,
             iterations=state.iterations,
         ))  # fmt: skip
-        if state.cost < best_cost:
-            best, best_cost = state.u, state.cost
-    return best, outcomes
+        if best is None or state.cost < best.cost:
+            best = state
+    if best is None or not math.isfinite(best.cost):
+        return starts[0], outcomes
+    update_sigma(sub, best)
+    problem.sigma = sub.sigma
+    return best.u, outcomes
 
 
 def _named(problem: Problem, u: np.ndarray) -> dict[str, float]:

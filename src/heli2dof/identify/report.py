@@ -133,6 +133,17 @@ _FIT_HEAD = ["log", "samples", "segments", "fit pitch", "fit yaw", "residual sd 
              "residual sd yaw (deg)"]  # fmt: skip
 
 
+_START_HEAD = ["start", "cost", "iterations", "from", "to"]
+
+
+def _start_rows(ident: Identification) -> list[list[str]]:
+    def values(d: dict[str, float]) -> str:
+        return ", ".join(f"{v:.4g}" for v in d.values())
+
+    return [[str(i + 1), f"{o.cost:.6g}", str(o.iterations), values(o.start), values(o.end)]
+            for i, o in enumerate(ident.starts)]  # fmt: skip
+
+
 def _fit_rows(fits: tuple[LogFit, ...]) -> list[list[str]]:
     return [[Path(f.log.name).name, str(f.log.t.size), str(len(f.segment_starts_s)),
              f"{f.fit_percent[0]:.2f} %", f"{f.fit_percent[1]:.2f} %",
@@ -191,6 +202,9 @@ def write_reports(ident: Identification, folder: Path) -> list[Path]:
     if ident.validation:
         md += ["## Validation (parameters held, segment states fitted)", "",
                _md_table(_FIT_HEAD, _fit_rows(ident.validation)), ""]  # fmt: skip
+    if ident.starts:
+        md += ["## Starts (fitted on a subset of the segments; the best was refined)", "",
+               _md_table(_START_HEAD, _start_rows(ident)), ""]  # fmt: skip
     md += ["## Figures", ""] + [f"![{t}]({p.name})" for t, p in figures] + [""]
     (folder / "report.md").write_text("\n".join(md), encoding="utf-8")
     (folder / "report.html").write_text(_html(ident, figures), encoding="utf-8")
@@ -221,6 +235,9 @@ def _html(ident: Identification, figures: list[tuple[str, Path]]) -> str:
     ]  # fmt: skip
     if ident.validation:
         parts += ["<h2>Validation</h2>", _html_table(_FIT_HEAD, _fit_rows(ident.validation))]
+    if ident.starts:
+        parts += ["<h2>Starts</h2><p>Each start fitted on a subset of the segments; the best "
+                  "was refined on all.</p>", _html_table(_START_HEAD, _start_rows(ident))]
     for title, path in figures:
         data = base64.b64encode(path.read_bytes()).decode()
         parts.append(f"<h2>{html.escape(title)}</h2><img src='data:image/png;base64,{data}'>")

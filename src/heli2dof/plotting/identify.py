@@ -64,6 +64,6 @@ def plot_estimates(ident: Identification, path: str | Path) -> None:
     ax.invert_yaxis()
     ax.set_xlabel("difference from the scenario's value (%)")
     ax.grid(True, axis="x", alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
     fig.savefig(path, dpi=100)
     plt.close(fig)
