@@ -97,8 +97,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "multiple shooting on the package's own equations of motion, fitting several logs "
         "jointly from several starts. Writes DIR/identified.toml (a scenario holding the "
         "identified plant: 'heli2dof design lqr DIR/identified.toml'), "
-        "DIR/identification.json (estimates, standard errors, 95 %% intervals, correlations, "
-        "fit %% per log and channel, cost), DIR/report.html and DIR/report.md. Parameters the "
+        "DIR/identification.json (estimates, standard errors, 95 % intervals, correlations, "
+        "fit % per log and channel, cost), DIR/report.html and DIR/report.md. Parameters the "
         "data cannot separate are named in warnings. See docs/identification.md.",
     )
     p.add_argument("logs", nargs="+", metavar="LOG.csv", help="logs fitted together")

@@ -215,7 +215,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "multisine references (record it on the rig with 'heli2dof hil DIR/excite.toml'), "
         "after simulating it on the base scenario's plant: refused unless the pitch stays "
         f"within ±{MAX_PITCH_DEG:g} deg, the rates within ±{MAX_RATE_DEG_S:g} deg/s and the "
-        f"voltages clip on at most {100 * MAX_CLIPPED:g} %% of the samples. Also writes the dry "
+        f"voltages clip on at most {100 * MAX_CLIPPED:g} % of the samples. Also writes the dry "
         "run's DIR/trajectory.csv (measured angles, as hil logs them) and DIR/check.json.",
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
