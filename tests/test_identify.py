@@ -378,6 +378,20 @@ def test_bad_free_lists_are_one_line_exit_2(free, says, excited, tmp_path, capsy
     assert code == 2 and says in err and len(err.strip().splitlines()) == 1
 
 
+def test_skip_leaves_out_the_start_and_keeps_the_file_lines(excited, tmp_path, capsys) -> None:
+    out, _ = excited
+    lg = check_log(read_log(out / "trajectory.csv"), 1.0, skip_s=2.0)
+    assert lg.t[0] == pytest.approx(2.0) and lg.t.size == 4000 - 400
+    bad = tmp_path / "bad.csv"
+    bad.write_text(_bad_log("nan", (out / "trajectory.csv").read_text()))
+    code = main(["identify", str(bad), "--free", "K_pp_Nm_V", "--out", str(tmp_path / "i"),
+                 "--skip-s", "5"])  # fmt: skip
+    assert code == 2 and "line 12 has a missing" in capsys.readouterr().err
+    code = main(["identify", str(out / "trajectory.csv"), "--free", "K_pp_Nm_V", "--out",
+                 str(tmp_path / "i"), "--skip-s", "19.5"])  # fmt: skip
+    assert code == 2 and "after skipping 19.5 s" in capsys.readouterr().err
+
+
 def test_bad_column_maps_are_refused() -> None:
     with pytest.raises(ValueError, match="unknown key"):
         parse_column_map("time=t")

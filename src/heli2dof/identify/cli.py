@@ -43,6 +43,8 @@ def _settings(args: argparse.Namespace, step_s: float):
         raise UsageError(f"--starts must be at least 1 (got {args.starts})")
     if args.seed < 0:
         raise UsageError(f"--seed must not be negative (got {args.seed})")
+    if not (math.isfinite(args.skip_s) and args.skip_s >= 0):
+        raise UsageError(f"--skip-s must not be negative (got {args.skip_s:g})")
     return Settings(segment_s=args.segment_s, step_s=step_s, starts=args.starts, seed=args.seed)
 
 
@@ -59,8 +61,10 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     settings = _settings(args, scenario.step_s)
     try:
         columns = parse_column_map(args.columns)
-        logs = [check_log(read_log(p, columns), settings.segment_s) for p in args.logs]
-        validate = [check_log(read_log(p, columns), settings.segment_s) for p in args.validate]
+        logs, validate = (
+            [check_log(read_log(p, columns), settings.segment_s, args.skip_s) for p in paths]
+            for paths in (args.logs, args.validate)
+        )  # fmt: skip
     except (LogError, ValueError) as exc:
         raise UsageError(str(exc)) from None
     try:
@@ -120,4 +124,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="starting points: the scenario's values and a Latin hypercube within "
                    "1/2-2 times them (4)")
     p.add_argument("--seed", type=int, default=0, help="seed of the starting points (0)")
+    p.add_argument("--skip-s", type=float, default=0.0,
+                   help="leave out each log's first seconds, e.g. the helicopter still on its "
+                   "stop (0)")
     p.set_defaults(handler=_cmd_identify)

@@ -111,8 +111,11 @@ class Log:
         return float(self.t[-1] - self.t[0])
 
 
-def check_log(log: Log, min_duration_s: float) -> Log:
-    """Refuse a log that cannot be fitted; return it unchanged otherwise.
+def check_log(log: Log, min_duration_s: float, skip_s: float = 0.0) -> Log:
+    """Refuse a log that cannot be fitted; return it, less its first ``skip_s`` seconds.
+
+    The values and times are checked on the whole log (so the line numbers are the
+    file's), the length and the excitation on what is kept.
 
     Raises
     ------
@@ -136,9 +139,13 @@ def check_log(log: Log, min_duration_s: float) -> Log:
         raise LogError(
             f"{name}: t_s is not increasing at line {k + 3} ({t[k]:g} s then {t[k + 1]:g} s)"
         )
-    if log.duration_s < min_duration_s:
+    keep = t >= t[0] + skip_s - 1e-9
+    log = Log(name=name, t=t[keep], angles=log.angles[keep], voltages=log.voltages[keep])
+    if log.t.size < 2 or log.duration_s < min_duration_s:
+        kept = log.duration_s if log.t.size else 0.0
+        after = f" after skipping {skip_s:g} s" if skip_s else ""
         raise LogError(
-            f"{name}: too short ({log.duration_s:g} s); identification needs at least "
+            f"{name}: too short ({kept:g} s{after}); identification needs at least "
             f"{min_duration_s:g} s (one segment)"
         )
     peak = float(np.abs(log.angles[:, 0]).max())
