@@ -238,7 +238,7 @@ def evaluate(problem: Problem, u: np.ndarray, x0s: np.ndarray, jacobian: bool) -
     if jacobian:
         jac = np.zeros((n, 2, n_dir))
         scale = np.r_[problem.p_scale, np.ones(N_SEG_STATES)]
-        ok = sensitivities(x0s, p, problem.free_index, scale, *args[:3], *args[3:], pred, jac)
+        ok = sensitivities(x0s, p, problem.free_index, scale, *args, pred, jac)
     else:
         ok = predict(x0s, p, *args, pred)
     w = problem.weights()
