@@ -41,6 +41,59 @@ def parameter_schedule(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     return np.array(rows), np.array(starts, dtype=np.int64)
 
 
+class PlantInputs(NamedTuple):
+    """What the kernel needs besides the controller: plant, disturbances, references, sensor."""
+
+    x0: np.ndarray
+    substeps: int
+    h: float
+    param_rows: np.ndarray
+    param_start: np.ndarray
+    dist_start: np.ndarray
+    dist_end: np.ndarray
+    dist_torque: np.ndarray
+    refs: np.ndarray
+    sensor_cfg: np.ndarray
+    sensor_state: np.ndarray
+    noise: np.ndarray
+
+
+def plant_inputs(scenario: Scenario, n_samples: int | None = None) -> PlantInputs:
+    """Fresh plant, disturbance, reference and sensor arrays of ``scenario``.
+
+    ``n_samples`` (default ``scenario.n_samples``) sets how many samples of the
+    references and the sensor noise are made; the first ``N`` of them do not depend
+    on it (a longer run's samples extend a shorter one's).
+    """
+    n = scenario.n_samples if n_samples is None else n_samples
+    ts, h = scenario.sample_time_s, scenario.step_s
+    x0 = scenario.initial.to_state()
+    rows, starts = parameter_schedule(scenario)
+    dist = scenario.disturbances
+    refs = np.stack(
+        [
+            reference_samples(scenario.reference_pitch, n, ts),
+            reference_samples(scenario.reference_yaw, n, ts),
+        ],
+        axis=1,
+    )
+    s_cfg, s_state, noise = sensor_arrays(scenario.sensor, x0, ts, n)
+    return PlantInputs(
+        x0=x0,
+        substeps=scenario.substeps,
+        h=h,
+        param_rows=rows,
+        param_start=starts,
+        dist_start=np.array([step_index(d.t_s, h) for d in dist], dtype=np.int64),
+        dist_end=np.array([step_index(d.t_s + d.duration_s, h) for d in dist], dtype=np.int64),
+        dist_torque=np.array([[d.pitch_torque_Nm, d.yaw_torque_Nm] for d in dist]).reshape(-1, 2),
+        refs=np.ascontiguousarray(refs),
+        sensor_cfg=s_cfg,
+        sensor_state=s_state,
+        noise=noise,
+    )
+
+
 class KernelInputs(NamedTuple):
     """Arguments of :func:`heli2dof.engine.kernel.run_closed_loop` before the outputs."""
 
@@ -65,37 +118,15 @@ class KernelInputs(NamedTuple):
 
 def kernel_inputs(scenario: Scenario) -> KernelInputs:
     """Build fresh kernel arrays for one run of ``scenario``."""
-    n, ts, h = scenario.n_samples, scenario.sample_time_s, scenario.step_s
-    x0 = scenario.initial.to_state()
-    rows, starts = parameter_schedule(scenario)
-    dist = scenario.disturbances
-    refs = np.stack(
-        [
-            reference_samples(scenario.reference_pitch, n, ts),
-            reference_samples(scenario.reference_yaw, n, ts),
-        ],
-        axis=1,
-    )
-    ctrl = ControllerPair(scenario.controller, scenario.plant, ts)
-    s_cfg, s_state, noise = sensor_arrays(scenario.sensor, x0, ts, n)
+    plant = plant_inputs(scenario)
+    ctrl = ControllerPair(scenario.controller, scenario.plant, scenario.sample_time_s)
     return KernelInputs(
-        x0=x0,
-        substeps=scenario.substeps,
-        h=h,
-        param_rows=rows,
-        param_start=starts,
-        dist_start=np.array([step_index(d.t_s, h) for d in dist], dtype=np.int64),
-        dist_end=np.array([step_index(d.t_s + d.duration_s, h) for d in dist], dtype=np.int64),
-        dist_torque=np.array([[d.pitch_torque_Nm, d.yaw_torque_Nm] for d in dist]).reshape(-1, 2),
-        refs=np.ascontiguousarray(refs),
+        **plant._asdict(),
         laws=ctrl.laws,
         cfg=ctrl.cfg,
         gain=ctrl.gain,
         model=ctrl.model,
         cstate=ctrl.state,
-        sensor_cfg=s_cfg,
-        sensor_state=s_state,
-        noise=noise,
     )
 
 
