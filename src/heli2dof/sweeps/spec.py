@@ -335,11 +335,22 @@ def _parse_grid(table: Any) -> tuple[tuple[str, tuple[Any, ...]], ...]:
     return tuple(grid)
 
 
-def _parse_random(
-    table: Any, base: dict[str, Any], base_scenario: Scenario
+def parse_random(
+    table: Any, base: dict[str, Any], base_scenario: Scenario, prefix: str = "random"
 ) -> tuple[RandomKey, ...]:
+    """Validate a ``[random]`` table against a base scenario (its TOML and its parse).
+
+    Each key must name a number the base scenario accepts: its lower value (or
+    mean) is set in the base and parsed. Messages name the entry as
+    ``{prefix}.KEY``.
+
+    Raises
+    ------
+    ScenarioError
+        For the first bad entry.
+    """
     if not isinstance(table, dict):
-        raise ScenarioError(f"random must be a table (got {_fmt(table)})")
+        raise ScenarioError(f"{prefix} must be a table (got {_fmt(table)})")
     entries = flatten_keys(
         table,
         is_leaf=lambda v: (
@@ -348,7 +359,7 @@ def _parse_random(
     )
     out = []
     for key, entry in entries.items():
-        name = f"random.{key}"
+        name = f"{prefix}.{key}"
         if not isinstance(entry, dict) or len(entry) != 1:
             raise ScenarioError(
                 f"{name} must be one of {{ uniform = [low, high] }}, {{ relative = fraction }}, "
@@ -385,6 +396,11 @@ def _parse_random(
                 )
             lo, hi = sorted((centre * (1 - fraction), centre * (1 + fraction)))
             out.append(RandomKey(key, "uniform", lo, hi))
+    for r in out:
+        try:
+            parse_scenario(with_values(base, {r.key: r.a}), name=base_scenario.name)
+        except ScenarioError as exc:
+            raise ScenarioError(f"{prefix}.{r.key}: {exc}") from None
     return tuple(out)
 
 
@@ -448,7 +464,7 @@ def parse_sweep(
     if success <= 0:
         raise ScenarioError(f"success_pitch_rms_deg must be positive (got {success:g})")
     grid = _parse_grid(data.get("grid", {}))
-    random = _parse_random(data.get("random", {}), base, base_scenario)
+    random = parse_random(data.get("random", {}), base, base_scenario)
     if require_varied and not grid and not random:
         raise ScenarioError("grid: the sweep varies nothing (give [grid] lists or [random] keys)")
     for r in random:
@@ -473,11 +489,6 @@ def parse_sweep(
                 spec.scenario({key: value})
             except ScenarioError as exc:
                 raise ScenarioError(f"grid.{key} = {_fmt(value)}: {exc}") from None
-    for r in random:
-        try:
-            spec.scenario({r.key: r.a})
-        except ScenarioError as exc:
-            raise ScenarioError(f"random.{r.key}: {exc}") from None
     return spec
 
 
