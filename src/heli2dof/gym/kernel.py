@@ -1,0 +1,345 @@
+"""The environments' compiled sample: the engine's plant and sensor model driven by an action.
+
+One environment step is one sample of ``heli2dof run``'s loop with the controller
+replaced by the action: at sample ``k`` the action ``a_k`` (clipped to [-1, 1])
+becomes ``V_k = a_k v_max`` with the amplifier limits in force at ``t_k``, the
+engine's :func:`~heli2dof.engine.kernel.hold_voltages` holds it over RK4 steps
+``k substeps .. (k + 1) substeps - 1``, and the sensor model
+(:func:`~heli2dof.sensors.measure`) measures the new state at ``t_{k+1}`` with the
+noise of sample ``k + 1``. The single environment calls :func:`env_step` and
+:func:`env_reset` on its own arrays; the vector environment calls the same two
+functions for every environment in one parallel loop (:func:`vector_step`), so a
+vector environment's trajectories are those of single environments, bit for bit.
+
+Reward weights (:data:`N_WEIGHTS` values, indices ``W_*``): the reward of a step is
+``-(w_pitch (e_pitch / s)^2 + w_yaw (e_yaw / s)^2) - w_voltage (a_pitch^2 + a_yaw^2)``
+with ``e = r - y`` of the *true* angles and the reference at ``t_{k+1}``, ``s`` the
+error scale (rad) and ``a`` the clipped action; a terminating step also pays
+``w_termination`` per step left in the episode.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import prange
+
+from heli2dof.engine.kernel import hold_voltages, is_diverged
+from heli2dof.jit import compiled, compiled_parallel
+from heli2dof.params import V_PITCH_MAX, V_YAW_MAX
+from heli2dof.sensors import measure
+
+W_PITCH, W_YAW, W_VOLTAGE, W_SCALE, W_TERMINATION = range(5)
+N_WEIGHTS = 5
+
+RUNNING, PITCH_LIMIT, RATE_LIMIT, DIVERGED = range(4)
+"""Status codes of a step: still running, or why the episode terminated."""
+
+BAD_ACTION = -1
+"""Status of a step refused for a non-finite action (nothing was changed)."""
+
+F_ERROR, F_ACTION, F_TIME = range(3)
+"""Codes of the optional observation features (see :data:`heli2dof.gym.env.FEATURES`)."""
+
+STEP, RESET, SKIP = 0, 1, 2
+"""What :func:`vector_step` does with an environment (its ``todo`` entry)."""
+
+N_BASE_OBS = 10
+"""Measured state (4) and the pitch and yaw ``(r, r', r'')`` (6)."""
+
+
+@compiled
+def segment_at(i: int, param_start: np.ndarray) -> int:
+    """Index of the parameter segment in force at RK4 step ``i``."""
+    seg = 0
+    while seg + 1 < param_start.size and param_start[seg + 1] <= i:
+        seg += 1
+    return seg
+
+
+@compiled
+def fill_observation(
+    obs: np.ndarray,
+    y: np.ndarray,
+    ref: np.ndarray,
+    action: np.ndarray,
+    t_fraction: float,
+    features: np.ndarray,
+) -> None:
+    """Write the observation: ``y``, pitch ``(r, r', r'')``, yaw ``(r, r', r'')``, features."""
+    for j in range(4):
+        obs[j] = y[j]
+    for j in range(3):
+        obs[4 + j] = ref[0, j]
+        obs[7 + j] = ref[1, j]
+    n = N_BASE_OBS
+    for f in features:
+        if f == F_ERROR:
+            obs[n], obs[n + 1] = ref[0, 0] - y[0], ref[1, 0] - y[2]
+            n += 2
+        elif f == F_ACTION:
+            obs[n], obs[n + 1] = action[0], action[1]
+            n += 2
+        else:
+            obs[n] = t_fraction
+            n += 1
+
+
+@compiled
+def env_reset(
+    x0: np.ndarray,
+    ref0: np.ndarray,
+    noise_pitch: float,
+    noise_yaw: float,
+    sensor_cfg: np.ndarray,
+    sensor_state: np.ndarray,
+    sensor_state0: np.ndarray,
+    features: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    action: np.ndarray,
+    obs: np.ndarray,
+) -> None:
+    """Start an episode: ``x = x0``, the sensor's first measurement, the observation at t = 0.
+
+    ``ref0`` and the noise are sample 0's; ``sensor_state`` is set from
+    ``sensor_state0``; ``action`` (the previous action feature) to 0.
+    """
+    for j in range(4):
+        x[j] = x0[j]
+        sensor_state[j] = sensor_state0[j]
+    m = measure(sensor_cfg, sensor_state, (x[0], x[1], x[2], x[3]), noise_pitch, noise_yaw, True)
+    y[0], y[1], y[2], y[3] = m
+    action[0], action[1] = 0.0, 0.0
+    fill_observation(obs, y, ref0, action, 0.0, features)
+
+
+@compiled
+def step_reward(
+    x: np.ndarray, ref: np.ndarray, a_pitch: float, a_yaw: float, weights: np.ndarray
+) -> float:
+    """The default reward of one step (see the module docstring), before termination."""
+    s = weights[W_SCALE]
+    ep = (ref[0, 0] - x[0]) / s
+    ey = (ref[1, 0] - x[2]) / s
+    return -(weights[W_PITCH] * ep * ep + weights[W_YAW] * ey * ey) - weights[W_VOLTAGE] * (
+        a_pitch * a_pitch + a_yaw * a_yaw
+    )
+
+
+@compiled
+def step_status(x: np.ndarray, diverged: bool, limits: np.ndarray) -> int:
+    """Why the episode terminates at state ``x``, or :data:`RUNNING`.
+
+    ``limits`` holds the largest ``|pitch|`` (rad) and the largest ``|rate|`` (rad/s).
+    """
+    if diverged or is_diverged((x[0], x[1], x[2], x[3])):
+        return DIVERGED
+    if abs(x[0]) > limits[0]:
+        return PITCH_LIMIT
+    if abs(x[1]) > limits[1] or abs(x[3]) > limits[1]:
+        return RATE_LIMIT
+    return RUNNING
+
+
+@compiled
+def clip_action(action_in: np.ndarray, action: np.ndarray) -> tuple[bool, bool]:
+    """``action = clip(action_in, -1, 1)``; returns whether each entry was at or beyond 1."""
+    action[0] = min(max(action_in[0], -1.0), 1.0)
+    action[1] = min(max(action_in[1], -1.0), 1.0)
+    return not abs(action_in[0]) < 1.0, not abs(action_in[1]) < 1.0
+
+
+@compiled
+def finish_sample(
+    k1: int,
+    n: int,
+    x: np.ndarray,
+    y: np.ndarray,
+    ref_next: np.ndarray,
+    action: np.ndarray,
+    diverged: bool,
+    limits: np.ndarray,
+    weights: np.ndarray,
+    features: np.ndarray,
+    obs: np.ndarray,
+) -> tuple[float, int]:
+    """Observation, reward and status at sample ``k1`` of ``n`` from the state ``x``
+    (true, or measured on a rig) and the measurement ``y`` there."""
+    fill_observation(obs, y, ref_next, action, k1 / n, features)
+    status = step_status(x, diverged, limits)
+    reward = step_reward(x, ref_next, action[0], action[1], weights)
+    if status != RUNNING:
+        reward -= weights[W_TERMINATION] * (n - k1)
+    return reward, status
+
+
+@compiled
+def env_step(
+    k: int,
+    n: int,
+    action_in: np.ndarray,
+    substeps: int,
+    h: float,
+    param_rows: np.ndarray,
+    param_start: np.ndarray,
+    dist_start: np.ndarray,
+    dist_end: np.ndarray,
+    dist_torque: np.ndarray,
+    ref_next: np.ndarray,
+    noise_pitch: float,
+    noise_yaw: float,
+    sensor_cfg: np.ndarray,
+    sensor_state: np.ndarray,
+    limits: np.ndarray,
+    weights: np.ndarray,
+    features: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    action: np.ndarray,
+    voltage: np.ndarray,
+    obs: np.ndarray,
+) -> tuple[float, int, bool, bool, int]:
+    """Sample ``k`` of an episode of ``n``: hold the action's voltages, measure at ``t_{k+1}``.
+
+    ``ref_next`` and the noise are those of sample ``k + 1``. ``x`` (true state),
+    ``sensor_state``, ``y`` (measurement at ``t_{k+1}``), ``action`` (the clipped
+    action), ``voltage`` (the held ``V_k``) and ``obs`` are written.
+
+    Returns
+    -------
+    (reward, status, clipped_pitch, clipped_yaw, i_end)
+        The default reward (:func:`step_reward`, with the termination charge), the
+        status code (``RUNNING``, ``PITCH_LIMIT``, ``RATE_LIMIT``, ``DIVERGED``),
+        whether each action was at or beyond its limit (as the engine records a
+        clipped voltage), and the RK4 step index after the last step taken
+        (:func:`~heli2dof.engine.kernel.hold_voltages`).
+    """
+    i0 = k * substeps
+    p = param_rows[segment_at(i0, param_start)]
+    clipped_p, clipped_y = clip_action(action_in, action)
+    vp, vy = action[0] * p[V_PITCH_MAX], action[1] * p[V_YAW_MAX]
+    voltage[0], voltage[1] = vp, vy
+    xt, i_end, diverged = hold_voltages(
+        (x[0], x[1], x[2], x[3]), i0, i0 + substeps, vp, vy, h,
+        param_rows, param_start, dist_start, dist_end, dist_torque,
+    )  # fmt: skip
+    x[0], x[1], x[2], x[3] = xt
+    m = measure(sensor_cfg, sensor_state, xt, noise_pitch, noise_yaw, False)
+    y[0], y[1], y[2], y[3] = m
+    reward, status = finish_sample(
+        k + 1, n, x, y, ref_next, action, diverged, limits, weights, features, obs
+    )
+    return reward, status, clipped_p, clipped_y, i_end
+
+
+@compiled
+def recorded_step(
+    k: int,
+    n: int,
+    action_in: np.ndarray,
+    substeps: int,
+    h: float,
+    param_rows: np.ndarray,
+    param_start: np.ndarray,
+    dist_start: np.ndarray,
+    dist_end: np.ndarray,
+    dist_torque: np.ndarray,
+    refs: np.ndarray,
+    sensor_cfg: np.ndarray,
+    sensor_state: np.ndarray,
+    noise: np.ndarray,
+    limits: np.ndarray,
+    weights: np.ndarray,
+    features: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    action: np.ndarray,
+    voltage: np.ndarray,
+    obs: np.ndarray,
+    rec_x: np.ndarray,
+    rec_v: np.ndarray,
+    rec_clipped: np.ndarray,
+) -> tuple[float, int, int]:
+    """The single environment's step: :func:`env_step` on the episode's arrays, recorded.
+
+    Refuses a non-finite action; writes ``rec_x[k + 1]`` (true state), ``rec_v[k]``
+    (held voltages) and ``rec_clipped[k]``. Returns ``(reward, status, i_end)``;
+    the status is :data:`BAD_ACTION`, with nothing changed, for a non-finite action.
+    """
+    if not (np.isfinite(action_in[0]) and np.isfinite(action_in[1])):
+        return 0.0, BAD_ACTION, 0
+    reward, status, cp, cy, i_end = env_step(
+        k, n, action_in, substeps, h, param_rows, param_start, dist_start, dist_end,
+        dist_torque, refs[k + 1], noise[k + 1, 0], noise[k + 1, 1], sensor_cfg,
+        sensor_state, limits, weights, features, x, y, action, voltage, obs,
+    )  # fmt: skip
+    for j in range(4):
+        rec_x[k + 1, j] = x[j]
+    rec_v[k, 0], rec_v[k, 1] = voltage[0], voltage[1]
+    rec_clipped[k, 0], rec_clipped[k, 1] = cp, cy
+    return reward, status, i_end
+
+
+@compiled_parallel
+def vector_step(
+    actions: np.ndarray,
+    todo: np.ndarray,
+    table: np.ndarray,
+    k: np.ndarray,
+    x: np.ndarray,
+    sensor_state: np.ndarray,
+    y: np.ndarray,
+    action: np.ndarray,
+    voltage: np.ndarray,
+    obs: np.ndarray,
+    reward: np.ndarray,
+    status: np.ndarray,
+    n: np.ndarray,
+    substeps: np.ndarray,
+    h: np.ndarray,
+    n_params: np.ndarray,
+    n_dist: np.ndarray,
+    param_rows: np.ndarray,
+    param_start: np.ndarray,
+    dist_start: np.ndarray,
+    dist_end: np.ndarray,
+    dist_torque: np.ndarray,
+    refs: np.ndarray,
+    sensor_cfg: np.ndarray,
+    sensor_state0: np.ndarray,
+    noise: np.ndarray,
+    x0: np.ndarray,
+    limits: np.ndarray,
+    weights: np.ndarray,
+    features: np.ndarray,
+) -> None:
+    """Step, reset or skip each environment as ``todo`` says (:data:`STEP`, ...), in parallel.
+
+    Per environment ``e``: ``actions[e]``, ``k[e]`` (its sample, advanced here),
+    its state rows (``x``, ``sensor_state``, ``y``, ``action``, ``voltage``, ``obs``)
+    and outputs (``reward``, ``status``; a reset gives 0 and ``RUNNING``). Its
+    episode is row ``table[e]`` of the episode tables (``n`` .. ``x0``), each
+    padded along its second axis and used only up to its own lengths
+    (``n_params[t]`` segments, ``n_dist[t]`` disturbances).
+    """
+    for e in prange(actions.shape[0]):
+        if todo[e] == SKIP:
+            continue
+        t = table[e]
+        if todo[e] == RESET:
+            env_reset(
+                x0[t], refs[t, 0], noise[t, 0, 0], noise[t, 0, 1], sensor_cfg[t],
+                sensor_state[e], sensor_state0[t], features, x[e], y[e], action[e], obs[e],
+            )  # fmt: skip
+            k[e], reward[e], status[e] = 0, 0.0, RUNNING
+            voltage[e, 0], voltage[e, 1] = 0.0, 0.0
+            continue
+        s, d, k1 = n_params[t], n_dist[t], k[e] + 1
+        r, st, _, _, _ = env_step(
+            k[e], n[t], actions[e], substeps[t], h[t], param_rows[t, :s], param_start[t, :s],
+            dist_start[t, :d], dist_end[t, :d], dist_torque[t, :d], refs[t, k1],
+            noise[t, k1, 0], noise[t, k1, 1], sensor_cfg[t], sensor_state[e],
+            limits, weights, features, x[e], y[e], action[e], voltage[e], obs[e],
+        )  # fmt: skip
+        k[e] = k1
+        reward[e], status[e] = r, st

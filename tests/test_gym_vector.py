@@ -1,0 +1,149 @@
+"""The compiled vector environment: Gymnasium's vector API, and equality with ``SyncVectorEnv``.
+
+Gymnasium ships no checker for vector environments; these tests check what its own
+vector tests check (batched spaces, shapes and dtypes, seeding, both autoreset
+modes) and, as the strongest check, that every sub-environment is exactly the
+single environment that Gymnasium's ``SyncVectorEnv`` runs with the same seeds.
+"""
+
+from __future__ import annotations
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+from gymnasium.vector.utils import batch_space
+from gymnasium.wrappers.vector import RecordEpisodeStatistics
+
+import heli2dof.gym  # noqa: F401  (registers the environments)
+from heli2dof.gym import TASKS, OptionError
+from heli2dof.gym.episode import scenario_mapping
+from heli2dof.gym.vector import Heli2DOFVectorEnv
+
+N = 6
+SHORT = {**scenario_mapping("tracking")[0], "duration_s": 0.4}
+"""40-step episodes: many autoresets in a short test."""
+RANDOM = {
+    "plant.mass_kg": {"uniform": [1.2, 1.6]},
+    "reference.pitch.amplitude_deg": {"uniform": [0.0, 20.0]},
+}
+OPTIONS = {"scenario": SHORT, "randomize": RANDOM, "limits": {"pitch_deg": 45.0}}
+
+
+def _actions(steps: int, seed: int = 0) -> np.ndarray:
+    return np.random.default_rng(seed).uniform(-1.1, 1.1, (steps, N, 2))
+
+
+def _rollout(env, actions, seed=7):
+    obs, info = env.reset(seed=seed)
+    out = [(obs, None, None, None, info["true_state"], info.get("final_obs"))]
+    for a in actions:
+        obs, reward, terminated, truncated, info = env.step(a)
+        out.append((obs, reward, terminated, truncated, info["true_state"], info.get("final_obs")))
+    return out
+
+
+@pytest.mark.parametrize("env_id", [f"heli2dof/{name}" for name in TASKS])
+def test_make_vec_gives_the_compiled_vector_env_with_batched_spaces(env_id):
+    env = gymnasium.make_vec(env_id, num_envs=N, vectorization_mode="vector_entry_point")
+    assert isinstance(env.unwrapped, Heli2DOFVectorEnv) and env.num_envs == N
+    assert env.observation_space == batch_space(env.single_observation_space, N)
+    assert env.action_space == batch_space(env.single_action_space, N)
+    assert env.single_observation_space == gymnasium.make(env_id).observation_space
+    obs, info = env.reset(seed=1)
+    assert obs in env.observation_space and obs.dtype == np.float32
+    assert info["true_state"].shape == (N, 4) and info["_true_state"].all()
+    obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    assert obs in env.observation_space
+    assert reward.shape == (N,) and reward.dtype == np.float64
+    assert terminated.shape == truncated.shape == (N,) and terminated.dtype == np.bool_
+    assert env.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    env.close()
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_each_sub_environment_is_the_single_environment(mode):
+    actions = _actions(130)
+    vec = Heli2DOFVectorEnv(N, autoreset_mode=mode, **OPTIONS)
+    sync = SyncVectorEnv(
+        [lambda: gymnasium.make("heli2dof/Heli2DOF-v0", **OPTIONS) for _ in range(N)],
+        autoreset_mode=mode,
+    )
+    ours, theirs = _rollout(vec, actions), _rollout(sync, actions)
+    ends = 0
+    for a, b in zip(ours, theirs, strict=True):
+        for x, y in zip(a, b, strict=True):
+            if x is None or y is None:
+                assert x is None and y is None or mode == AutoresetMode.SAME_STEP
+            elif x.dtype == object:  # final_obs: None, or the last observation
+                assert [v is None for v in x] == [v is None for v in y]
+                assert all(np.array_equal(v, w) for v, w in zip(x, y, strict=True) if v is not None)
+            else:
+                assert np.array_equal(x, y)
+        if a[2] is not None:
+            ends += int(a[2].sum() + a[3].sum())
+    terminated = sum(int(o[2].sum()) for o in ours[1:])
+    assert ends > 2 * N and terminated > 0  # both ways of ending, many autoresets
+
+
+def test_seeding_is_per_environment_and_reproducible():
+    actions = _actions(50)
+    a = _rollout(Heli2DOFVectorEnv(N, **OPTIONS), actions, seed=3)
+    b = _rollout(Heli2DOFVectorEnv(N, **OPTIONS), actions, seed=3)
+    c = _rollout(Heli2DOFVectorEnv(N, **OPTIONS), actions, seed=[3 + e for e in range(N)])
+    for x, y, z in zip(a, b, c, strict=True):
+        assert np.array_equal(x[0], y[0]) and np.array_equal(x[0], z[0])
+    first = a[0][0]
+    assert len({tuple(row) for row in first[:, 4:7]}) == N  # each env drew its own reference
+
+
+def test_shared_episodes_without_randomize_and_values_in_reset():
+    env = Heli2DOFVectorEnv(N, scenario=SHORT)
+    assert env.tables.rows == 1
+    obs, _ = env.reset(seed=0)
+    assert (obs == obs[0]).all()
+    env.reset(options={"values": {"plant.mass_kg": 1.7}})
+    assert env.tables.rows == N
+    assert all(ep.scenario.plant.mass_kg == 1.7 for ep in env.tables.episodes)
+
+
+def test_partial_reset_and_episode_statistics():
+    env = RecordEpisodeStatistics(Heli2DOFVectorEnv(N, scenario=SHORT))
+    env.reset(seed=0)
+    for steps in range(1, 41):  # at 0 V the body falls past the -60 deg limit
+        obs, reward, terminated, truncated, info = env.step(np.zeros((N, 2)))
+        if terminated.any():
+            break
+    assert terminated.all() and (info["episode"]["l"] == steps).all()
+    raw = env.unwrapped
+    mask = np.zeros(N, dtype=bool)
+    mask[2] = True
+    before = raw._x.copy()
+    raw.reset(options={"reset_mask": mask})
+    assert np.array_equal(raw._x[mask][0], raw.tables.x0[0]) and np.array_equal(
+        raw._x[~mask], before[~mask]
+    )
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"num_envs": 0}, "num_envs must be a positive whole number"),
+        ({"board": "virtual://127.0.0.1:5005"}, "the vector environment simulates only"),
+        ({"autoreset_mode": "sometimes"}, "autoreset_mode must be next_step or same_step"),
+        ({"scenario": "nope"}, "scenario='nope'"),
+        ({"randomize": {"plant.mass_kg": {"uniform": [3, 1]}}}, "randomize.plant.mass_kg.uniform"),
+    ],
+)
+def test_bad_options_name_the_option(kwargs, message):
+    with pytest.raises(OptionError, match=message):
+        Heli2DOFVectorEnv(**{"num_envs": 2, **kwargs})
+
+
+def test_a_bad_action_batch_is_refused():
+    env = Heli2DOFVectorEnv(N)
+    env.reset()
+    with pytest.raises(ValueError, match=r"action must have shape \(6, 2\)"):
+        env.step(np.zeros((N, 3)))
+    with pytest.raises(ValueError, match="action must be finite"):
+        env.step(np.full((N, 2), np.nan))
