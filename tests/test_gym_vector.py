@@ -110,10 +110,10 @@ def test_shared_episodes_without_randomize_and_values_in_reset():
 def test_partial_reset_and_episode_statistics():
     env = RecordEpisodeStatistics(Heli2DOFVectorEnv(N, scenario=SHORT))
     env.reset(seed=0)
-    for steps in range(1, 41):  # at 0 V the body falls past the -60 deg limit
+    steps, terminated = 0, np.zeros(N, dtype=bool)
+    while not terminated.any() and steps < 40:  # at 0 V the body falls past the -60 deg limit
         obs, reward, terminated, truncated, info = env.step(np.zeros((N, 2)))
-        if terminated.any():
-            break
+        steps += 1
     assert terminated.all() and (info["episode"]["l"] == steps).all()
     raw = env.unwrapped
     mask = np.zeros(N, dtype=bool)

@@ -35,6 +35,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from heli2dof.boards.base import freeze_heap
 from heli2dof.boards.runner import Limits
 from heli2dof.engine.result import SimulationResult
 from heli2dof.gym.episode import Episode, EpisodeSource, OptionError
@@ -160,6 +161,7 @@ class Heli2DOFEnv(gymnasium.Env):
             from heli2dof.gym.rig import Rig
 
             self._rig = Rig(board, self.source.scenario, rig)
+            self._warm_up_rig_path(size)
         elif rig is not None:
             raise OptionError("rig: options of a board run need board=URL")
         self.episode: Episode | None = None
@@ -307,6 +309,19 @@ class Heli2DOFEnv(gymnasium.Env):
         return run_metrics(result)
 
     # ------------------------------------------------------------------ the rig
+
+    def _warm_up_rig_path(self, size: int) -> None:
+        """Run the board path's compiled functions once on scratch arrays, then freeze the
+        heap, so that no compilation or collection falls between two paced samples
+        (as the real-time runner does)."""
+        ep = self.source.fixed
+        obs, y, a = np.zeros(size, dtype=np.float32), np.zeros(4), np.zeros(2)
+        clip_action(np.zeros(2), a)
+        fill_observation(obs, y, ep.inputs.refs[0], a, 0.0, self._features)
+        finish_sample(1, 2, y, y, ep.inputs.refs[1], a, False, self._limits, self._weights,
+                      self._features, obs)  # fmt: skip
+        self._rig.warm_up()
+        freeze_heap()
 
     def _rig_step(self, k: int, a: np.ndarray) -> tuple[float, int]:
         """Sample ``k`` on the board: the simulator's step with the rig as the plant."""

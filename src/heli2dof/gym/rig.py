@@ -145,6 +145,12 @@ class Rig:
         self._finalizer: weakref.finalize | None = None
         self._sample_start = 0.0
 
+    def warm_up(self) -> None:
+        """Run the measurement's compiled functions once (before any sample clock)."""
+        cfg, state, _ = sensor_arrays(Scenario().sensor, np.zeros(4), self.sample_time_s, 1)
+        counts_angle(0, 0.0, 1.0)
+        filtered_rates(cfg, state, 0.0, 0.0, False)
+
     # ------------------------------------------------------------------ opening
 
     def _open(self) -> None:

@@ -1,0 +1,155 @@
+"""The environment over a board, against ``heli2dof virtual-heli``: paced steps, 0 V on every exit.
+
+The helicopter's watchdog is set long (2 s), so that it cannot mask a missing 0 V:
+the last command it received must be 0 V because the environment sent it.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import gymnasium
+import numpy as np
+import pytest
+
+import heli2dof.gym  # noqa: F401  (registers the environments)
+from heli2dof.boards.process import VirtualHeliProcess
+from heli2dof.gym import OptionError
+
+PATIENT_HELI = ["--watchdog-ms", "2000"]
+
+HANGING = """\
+duration_s = 0.6
+sample_time_s = 0.02
+step_s = 0.001
+[initial]
+pitch_deg = -90.0     # virtual-heli has no pitch stop: at 0 V it rests hanging
+[sensor]
+model = "encoder"
+"""
+RIG = {"rest_s": 0.1, "poll_s": 0.01}
+LIMITS = {"pitch_deg": 100.0}  # the hanging pose is beyond the rig's usual 60 deg
+
+
+@pytest.fixture
+def hanging(tmp_path):
+    path = tmp_path / "hanging.toml"
+    path.write_text(HANGING)
+    with VirtualHeliProcess(["--scenario", str(path), *PATIENT_HELI]) as heli:
+        yield heli, path
+
+
+def _make(heli, path):
+    return gymnasium.make(
+        "heli2dof/Heli2DOF-v0", scenario=str(path), board=heli.url, rig=RIG, limits=LIMITS
+    )
+
+
+def test_an_episode_on_the_rig_ends_at_zero_volts(hanging):
+    heli, path = hanging
+    with _make(heli, path) as env:
+        obs, info = env.reset(seed=0)
+        assert obs[0] == pytest.approx(np.radians(-90.0)) and obs[1] == 0.0
+        pitch, during = [obs[0]], None
+        while True:
+            obs, reward, terminated, truncated, info = env.step(np.array([0.5, 0.2]))
+            pitch.append(obs[0])
+            if during is None:
+                during = heli.status()
+            if terminated or truncated:
+                break
+    status = heli.status()
+    assert truncated and len(pitch) == 31
+    assert (during.v_pitch_last, during.v_yaw_last) == (12.0, 3.0)  # the voltages did go out
+    assert (status.v_pitch_last, status.v_yaw_last) == (0.0, 0.0)
+    assert pitch[-1] > pitch[0] + np.radians(5)  # 12 V lifts the body
+    timing = info["timing"]
+    assert timing["samples"] == 30 and timing["period_mean_s"] == pytest.approx(0.02, rel=0.2)
+    assert info["t_s"] == pytest.approx(0.6) and "metrics" in info
+
+
+def test_an_exception_mid_episode_leaves_zero_volts(hanging):
+    heli, path = hanging
+    with pytest.raises(RuntimeError, match="the agent failed"), _make(heli, path) as env:
+        env.reset()
+        for _ in range(5):
+            env.step(np.array([1.0, -1.0]))
+        assert heli.status().v_pitch_last == 24.0
+        raise RuntimeError("the agent failed")
+    status = heli.status()
+    assert (status.v_pitch_last, status.v_yaw_last) == (0.0, 0.0)
+
+
+SCRIPT = """\
+import sys, time, numpy as np, gymnasium, heli2dof.gym
+env = gymnasium.make("heli2dof/Heli2DOF-v0", scenario=sys.argv[1], board=sys.argv[2],
+                     rig={{"rest_s": 0.1, "poll_s": 0.01}}, limits={{"pitch_deg": 100.0}})
+env.reset()
+env.step(np.array([1.0, 1.0]))
+print("stepping", flush=True)
+{ending}
+"""
+
+
+@pytest.mark.parametrize(
+    ("ending", "sig"),
+    [
+        ("raise RuntimeError('uncaught')", None),  # interpreter exit after a traceback
+        ("while True:\n    env.step(np.array([1.0, 1.0]))", signal.SIGTERM),
+        ("while True:\n    env.step(np.array([1.0, 1.0]))", signal.SIGHUP),
+        ("while True:\n    env.step(np.array([1.0, 1.0]))", signal.SIGINT),
+    ],
+)
+def test_process_exit_and_signals_leave_zero_volts(hanging, ending, sig):
+    heli, path = hanging
+    code = SCRIPT.format(ending=textwrap.dedent(ending))
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code, str(path), heli.url],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stdout.readline().strip() == "stepping"
+    if sig is not None:
+        time.sleep(0.1)
+        assert heli.status().v_pitch_last == 24.0
+        proc.send_signal(sig)
+    proc.communicate(timeout=30)
+    assert proc.returncode != 0
+    status = heli.status()
+    assert (status.v_pitch_last, status.v_yaw_last) == (0.0, 0.0)
+
+
+def test_a_rig_that_does_not_come_to_rest_is_an_error_at_zero_volts(tmp_path):
+    path = tmp_path / "falling.toml"
+    path.write_text(HANGING.replace("-90.0", "-10.0"))  # at 0 V it swings down for a while
+    with VirtualHeliProcess(["--scenario", str(path), *PATIENT_HELI]) as heli:
+        env = gymnasium.make(
+            "heli2dof/Heli2DOF-v0",
+            scenario=str(path),
+            board=heli.url,
+            rig={"rest_s": 0.5, "rest_timeout_s": 0.2, "poll_s": 0.01},
+            limits=LIMITS,
+        )
+        with pytest.raises(Exception, match="did not come to rest within 0.2 s"):
+            env.reset()
+        status = heli.status()
+    assert (status.v_pitch_last, status.v_yaw_last) == (0.0, 0.0)
+
+
+@pytest.mark.parametrize(
+    ("rig", "message"),
+    [
+        ({"rest_s": -1}, "rig.rest_s must be a positive number of seconds"),
+        ({"wait": 1}, "rig: unknown option 'wait'"),
+    ],
+)
+def test_bad_rig_options_name_the_option(rig, message):
+    with pytest.raises(OptionError, match=message):
+        gymnasium.make("heli2dof/Heli2DOF-v0", board="virtual://127.0.0.1:9", rig=rig)
+    with pytest.raises(OptionError, match="rig: options of a board run need board=URL"):
+        gymnasium.make("heli2dof/Heli2DOF-v0", rig={"rest_s": 1})
