@@ -93,9 +93,15 @@ def test_check_env_passes_for_every_registered_environment(env_id):
     env.close()
 
 
-@pytest.mark.parametrize("scenario", ["noisy_push", "fig12_aibs_mass", "tracking"])
-def test_lqr_policy_reproduces_heli2dof_run(tmp_path, scenario):
-    if scenario == "noisy_push":
+USER = Path(__file__).parent / "user"
+
+
+@pytest.mark.parametrize("scenario", ["noisy_push", "fig12_aibs_mass", "tracking", "user_class"])
+def test_controller_policy_reproduces_heli2dof_run(tmp_path, scenario):
+    """LQR+I (and AIBS, and a user's controller class) through the policy wrapper."""
+    if scenario == "user_class":
+        scenario = str(USER / "bs.toml")
+    elif scenario == "noisy_push":
         path = tmp_path / "noisy_push.toml"
         path.write_text(NOISY_PUSH)
         scenario = str(path)

@@ -14,6 +14,14 @@ code behind. The cache therefore goes to a folder named by a hash of all of this
 package's sources (``__pycache__/numba-<hash>`` inside the package, or the user's
 cache folder when the package is read-only): any change to the package starts a
 fresh cache. A ``NUMBA_CACHE_DIR`` set by the user is respected as it is.
+
+Threads of a parallel loop wait for work *passively* (``OMP_WAIT_POLICY=PASSIVE``,
+unless the user set it): by default OpenMP's idle threads spin, and on a shared
+machine the spinning took the cores the next call needed. Measured on this
+project's 2-core machine at a load average of 7, the vector environment's
+sub-millisecond parallel step (``benchmarks/bench_gym.py``) ran at 150,000
+environment steps per second with spinning threads and 490,000 with passive ones;
+long parallel loops (``simulate_many``) do not notice the difference.
 """
 
 from __future__ import annotations
@@ -26,6 +34,8 @@ from pathlib import Path
 
 from numba import njit
 from numba.core import config
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # read once, when OpenMP loads
 
 _PACKAGE = Path(__file__).resolve().parent
 _OPTIONS = {"cache": True, "error_model": "numpy"}

@@ -38,6 +38,7 @@ from gymnasium import spaces
 from heli2dof.boards.base import freeze_heap
 from heli2dof.boards.runner import Limits
 from heli2dof.engine.result import SimulationResult
+from heli2dof.engine.simulate import allocate_outputs
 from heli2dof.gym.episode import Episode, EpisodeSource, OptionError
 from heli2dof.gym.kernel import (
     BAD_ACTION,
@@ -58,7 +59,6 @@ from heli2dof.gym.options import (
     reward_weights,
 )
 from heli2dof.metrics import run_metrics
-from heli2dof.params import MASS
 
 TERMINATIONS = {PITCH_LIMIT: "pitch_limit", RATE_LIMIT: "rate_limit", DIVERGED: "diverged"}
 """``info["termination"]``: why an episode terminated."""
@@ -215,14 +215,10 @@ class Heli2DOFEnv(gymnasium.Env):
                 self._x, self._y, self._action, self._obs,
             )  # fmt: skip
         self._k = 0
-        self._rec_x[0] = self._x
         return self._obs.copy(), self._info(0)
 
     def _setup_episode(self, ep: Episode) -> None:
-        n = ep.n
-        self._rec_x = np.empty((n + 1, 4))
-        self._rec_v = np.empty((n, 2))
-        self._rec_clipped = np.zeros((n, 2), dtype=np.bool_)
+        self._outputs = allocate_outputs(ep.n)
         self._seg = 0
         self._starts = ep.inputs.param_start
         self._substeps = ep.scenario.substeps
@@ -265,14 +261,13 @@ class Heli2DOFEnv(gymnasium.Env):
         i = ep.inputs
         if self._rig is not None:
             reward, status = self._rig_step(k, a)
-            i_end = -1
+            diverged_step = -1
         else:
-            reward, status, i_end = recorded_step(
+            reward, status, diverged_step = recorded_step(
                 k, ep.n, a, i.substeps, i.h, i.param_rows, i.param_start,
                 i.dist_start, i.dist_end, i.dist_torque, i.refs, i.sensor_cfg,
                 self._sensor_state, i.noise, self._limits, self._weights, self._features,
-                self._x, self._y, self._action, self._voltage, self._obs,
-                self._rec_x, self._rec_v, self._rec_clipped,
+                self._x, self._y, self._action, self._voltage, self._obs, *self._outputs,
             )  # fmt: skip
             if status == BAD_ACTION:
                 raise non_finite_action(a)
@@ -287,7 +282,7 @@ class Heli2DOFEnv(gymnasium.Env):
         if terminated or truncated:
             if terminated:
                 info["termination"] = TERMINATIONS[status]
-            info["metrics"] = self._metrics(k1, status == DIVERGED, i_end)
+            info["metrics"] = self._metrics(k1, diverged_step)
             self._k = -1
             if self._rig is not None:
                 self._rig.stop_motors()
@@ -296,15 +291,11 @@ class Heli2DOFEnv(gymnasium.Env):
             self._k = k1
         return self._obs.copy(), float(reward), terminated, truncated, info
 
-    def _metrics(self, n_rows: int, diverged: bool, i_end: int) -> dict[str, Any]:
+    def _metrics(self, n_rows: int, diverged_step: int) -> dict[str, Any]:
         """``run_metrics`` of the episode's first ``n_rows`` samples."""
         ep = self.episode
-        starts = ep.inputs.param_start
-        seg = np.searchsorted(starts, np.arange(n_rows) * self._substeps, side="right") - 1
-        mass = np.column_stack([np.full(n_rows, np.nan), ep.inputs.param_rows[seg, MASS]])
-        outputs = (self._rec_x[:n_rows], self._rec_v[:n_rows], mass, self._rec_clipped[:n_rows])
         result = SimulationResult.from_kernel(
-            ep.scenario, ep.inputs.refs, outputs, n_rows, i_end if diverged else -1
+            ep.scenario, ep.inputs.refs, self._outputs, n_rows, diverged_step
         )
         return run_metrics(result)
 
@@ -333,6 +324,9 @@ class Heli2DOFEnv(gymnasium.Env):
         cp, cy = clip_action(a, self._action)
         self._voltage[0] = self._action[0] * p.v_pitch_max_V
         self._voltage[1] = self._action[1] * p.v_yaw_max_V
+        out_x, out_v, out_mass, out_clipped = self._outputs
+        out_x[k], out_v[k], out_clipped[k] = self._x, self._voltage, (cp, cy)
+        out_mass[k] = np.nan, p.mass_kg
         self._rig.step(self._voltage[0], self._voltage[1])
         self._rig.measure(self._y, first=False)
         self._x[:] = self._y
@@ -341,9 +335,6 @@ class Heli2DOFEnv(gymnasium.Env):
             k1, ep.n, self._x, self._y, ep.inputs.refs[k1], self._action, False,
             self._limits, self._weights, self._features, self._obs,
         )  # fmt: skip
-        self._rec_x[k1] = self._x
-        self._rec_v[k] = self._voltage
-        self._rec_clipped[k] = cp, cy
         return reward, status
 
     def close(self) -> None:

@@ -45,8 +45,10 @@ def task_names() -> list[str]:
     return sorted(p.stem for p in TASK_DIR.glob("*.toml"))
 
 
-def scenario_mapping(scenario: str | Path | Mapping[str, Any]) -> tuple[dict[str, Any], str]:
-    """The TOML mapping and name of the ``scenario`` option.
+def scenario_mapping(
+    scenario: str | Path | Mapping[str, Any],
+) -> tuple[dict[str, Any], str, Path | None]:
+    """The TOML mapping, name and folder (``None`` for a mapping) of the ``scenario`` option.
 
     ``scenario`` is a task name (:func:`task_names`), a shipped scenario name
     (``heli2dof scenarios``), a path to a scenario file, or a mapping shaped like
@@ -58,7 +60,7 @@ def scenario_mapping(scenario: str | Path | Mapping[str, Any]) -> tuple[dict[str
         Naming the option, for a name that is none of these or an unreadable file.
     """
     if isinstance(scenario, Mapping):
-        return dict(scenario), str(scenario.get("name", "scenario"))
+        return dict(scenario), str(scenario.get("name", "scenario")), None
     if not isinstance(scenario, str | Path):
         raise OptionError(
             f"scenario must be a task or scenario name, a path or a mapping (got {scenario!r})"
@@ -71,7 +73,7 @@ def scenario_mapping(scenario: str | Path | Mapping[str, Any]) -> tuple[dict[str
             "or shipped scenario ('heli2dof scenarios' lists them)"
         )
     try:
-        return read_toml(path), path.stem
+        return read_toml(path), path.stem, path.resolve().parent
     except ScenarioError as exc:
         raise OptionError(f"scenario={str(scenario)!r}: {exc}") from None
 
@@ -134,9 +136,9 @@ class EpisodeSource:
         randomize: Mapping[str, Any] | None = None,
         fresh_noise: bool | None = None,
     ) -> None:
-        self.base, name = scenario_mapping(scenario)
+        self.base, name, self.folder = scenario_mapping(scenario)
         try:
-            self.scenario = parse_scenario(self.base, name=name)
+            self.scenario = parse_scenario(self.base, name=name, folder=self.folder)
         except ScenarioError as exc:
             raise OptionError(f"scenario={name!r}: {exc}") from None
         table = {} if randomize is None else randomize
@@ -146,6 +148,7 @@ class EpisodeSource:
                 self.base,
                 self.scenario,
                 prefix="randomize",
+                folder=self.folder,
             )
         except ScenarioError as exc:
             raise OptionError(str(exc)) from None
@@ -175,7 +178,9 @@ class EpisodeSource:
             drawn["sensor.seed"] = int(rng.integers(SEED_BOUND))
         drawn.update(values or {})
         try:
-            scenario = parse_scenario(with_values(self.base, drawn), name=self.scenario.name)
+            scenario = parse_scenario(
+                with_values(self.base, drawn), name=self.scenario.name, folder=self.folder
+            )
         except ScenarioError as exc:
             shown = ", ".join(f"{k} = {v!r}" for k, v in drawn.items())
             raise OptionError(f"episode with {shown}: {exc}") from None

@@ -3,13 +3,19 @@
 One environment step is one sample of ``heli2dof run``'s loop with the controller
 replaced by the action: at sample ``k`` the action ``a_k`` (clipped to [-1, 1])
 becomes ``V_k = a_k v_max`` with the amplifier limits in force at ``t_k``, the
-engine's :func:`~heli2dof.engine.kernel.hold_voltages` holds it over RK4 steps
-``k substeps .. (k + 1) substeps - 1``, and the sensor model
+engine holds it over RK4 steps ``k substeps .. (k + 1) substeps - 1``
+(:func:`~heli2dof.engine.kernel.hold_voltages`), and the sensor model
 (:func:`~heli2dof.sensors.measure`) measures the new state at ``t_{k+1}`` with the
-noise of sample ``k + 1``. The single environment calls :func:`env_step` and
-:func:`env_reset` on its own arrays; the vector environment calls the same two
-functions for every environment in one parallel loop (:func:`vector_step`), so a
-vector environment's trajectories are those of single environments, bit for bit.
+noise of sample ``k + 1``.
+
+The single environment steps the engine's steppable loop
+(:func:`~heli2dof.engine.kernel.hold_sample`, the plant's half of a sample for a
+controller outside the compiled loop), which also records the sample as
+``heli2dof run`` does (:func:`recorded_step`). The vector environment records
+nothing: it calls the same two engine functions that ``hold_sample`` is made of
+for every environment in one parallel loop (:func:`env_step`, :func:`vector_step`);
+the tests check that its trajectories are those of single environments, bit for
+bit.
 
 Reward weights (:data:`N_WEIGHTS` values, indices ``W_*``): the reward of a step is
 ``-(w_pitch (e_pitch / s)^2 + w_yaw (e_yaw / s)^2) - w_voltage (a_pitch^2 + a_yaw^2)``
@@ -23,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 from numba import prange
 
-from heli2dof.engine.kernel import hold_voltages, is_diverged
+from heli2dof.engine.kernel import hold_sample, hold_voltages, is_diverged
 from heli2dof.jit import compiled, compiled_parallel
 from heli2dof.params import V_PITCH_MAX, V_YAW_MAX
 from heli2dof.sensors import measure
@@ -256,28 +262,34 @@ def recorded_step(
     action: np.ndarray,
     voltage: np.ndarray,
     obs: np.ndarray,
-    rec_x: np.ndarray,
-    rec_v: np.ndarray,
-    rec_clipped: np.ndarray,
+    out_x: np.ndarray,
+    out_v: np.ndarray,
+    out_mass: np.ndarray,
+    out_clipped: np.ndarray,
 ) -> tuple[float, int, int]:
-    """The single environment's step: :func:`env_step` on the episode's arrays, recorded.
+    """The single environment's step: the steppable loop's plant half of sample ``k``.
 
-    Refuses a non-finite action; writes ``rec_x[k + 1]`` (true state), ``rec_v[k]``
-    (held voltages) and ``rec_clipped[k]``. Returns ``(reward, status, i_end)``;
-    the status is :data:`BAD_ACTION`, with nothing changed, for a non-finite action.
+    The action's voltages go through :func:`~heli2dof.engine.kernel.hold_sample`,
+    which writes row ``k`` of the ``out_*`` arrays as ``heli2dof run`` does (the
+    true state at ``t_k``, the voltages, no mass estimate, the clipping), holds them
+    and measures at ``t_{k+1}``. Returns ``(reward, status, diverged_step)``; the
+    status is :data:`BAD_ACTION`, with nothing changed, for a non-finite action.
     """
     if not (np.isfinite(action_in[0]) and np.isfinite(action_in[1])):
-        return 0.0, BAD_ACTION, 0
-    reward, status, cp, cy, i_end = env_step(
-        k, n, action_in, substeps, h, param_rows, param_start, dist_start, dist_end,
-        dist_torque, refs[k + 1], noise[k + 1, 0], noise[k + 1, 1], sensor_cfg,
-        sensor_state, limits, weights, features, x, y, action, voltage, obs,
+        return 0.0, BAD_ACTION, -1
+    p = param_rows[segment_at(k * substeps, param_start)]
+    cp, cy = clip_action(action_in, action)
+    vp, vy = action[0] * p[V_PITCH_MAX], action[1] * p[V_YAW_MAX]
+    voltage[0], voltage[1] = vp, vy
+    diverged_step = hold_sample(
+        k, x, vp, vy, cp, cy, np.nan, substeps, h, param_rows, param_start,
+        dist_start, dist_end, dist_torque, sensor_cfg, sensor_state, noise, y,
+        out_x, out_v, out_mass, out_clipped,
     )  # fmt: skip
-    for j in range(4):
-        rec_x[k + 1, j] = x[j]
-    rec_v[k, 0], rec_v[k, 1] = voltage[0], voltage[1]
-    rec_clipped[k, 0], rec_clipped[k, 1] = cp, cy
-    return reward, status, i_end
+    reward, status = finish_sample(
+        k + 1, n, x, y, refs[k + 1], action, diverged_step >= 0, limits, weights, features, obs
+    )
+    return reward, status, diverged_step
 
 
 @compiled_parallel

@@ -345,13 +345,17 @@ def _parse_grid(table: Any) -> tuple[tuple[str, tuple[Any, ...]], ...]:
 
 
 def parse_random(
-    table: Any, base: dict[str, Any], base_scenario: Scenario, prefix: str = "random"
+    table: Any,
+    base: dict[str, Any],
+    base_scenario: Scenario,
+    prefix: str = "random",
+    folder: Path | None = None,
 ) -> tuple[RandomKey, ...]:
     """Validate a ``[random]`` table against a base scenario (its TOML and its parse).
 
     Each key must name a number the base scenario accepts: its lower value (or
-    mean) is set in the base and parsed. Messages name the entry as
-    ``{prefix}.KEY``.
+    mean) is set in the base and parsed (``folder``: the base file's folder, for a
+    relative ``controller.class``). Messages name the entry as ``{prefix}.KEY``.
 
     Raises
     ------
@@ -407,7 +411,7 @@ def parse_random(
             out.append(RandomKey(key, "uniform", lo, hi))
     for r in out:
         try:
-            parse_scenario(with_values(base, {r.key: r.a}), name=base_scenario.name)
+            parse_scenario(with_values(base, {r.key: r.a}), name=base_scenario.name, folder=folder)
         except ScenarioError as exc:
             raise ScenarioError(f"{prefix}.{r.key}: {exc}") from None
     return tuple(out)
@@ -474,7 +478,7 @@ def parse_sweep(
     if success <= 0:
         raise ScenarioError(f"success_pitch_rms_deg must be positive (got {success:g})")
     grid = _parse_grid(data.get("grid", {}))
-    random = parse_random(data.get("random", {}), base, base_scenario)
+    random = parse_random(data.get("random", {}), base, base_scenario, folder=base_folder)
     if require_varied and not grid and not random:
         raise ScenarioError("grid: the sweep varies nothing (give [grid] lists or [random] keys)")
     for r in random:
