@@ -86,6 +86,28 @@ def test_each_sub_environment_is_the_single_environment(mode):
     assert ends > 2 * N and terminated > 0  # both ways of ending, many autoresets
 
 
+def test_disabled_autoreset_leaves_ended_environments_until_reset():
+    env = Heli2DOFVectorEnv(N, scenario=SHORT, autoreset_mode="disabled")
+    env.reset(seed=0)
+    a = np.zeros((N, 2))
+    a[:3, 0] = 0.55  # the first three hover, the others fall past the limit
+    ended_at, obs_then = {}, None
+    for k in range(45):
+        obs, reward, terminated, truncated, info = env.step(a)
+        for e in np.flatnonzero(terminated | truncated):
+            ended_at[e] = k
+        if k == 39:
+            obs_then = obs.copy()
+        done = np.array([e in ended_at and ended_at[e] < k for e in range(N)])
+        assert (reward[done] == 0).all() and not (terminated | truncated)[done].any()
+    assert sorted(ended_at) == list(range(N)) and np.array_equal(obs, obs_then)
+    mask = np.zeros(N, dtype=bool)
+    mask[0] = True
+    env.reset(options={"reset_mask": mask})
+    obs, reward, terminated, truncated, info = env.step(a)
+    assert info["t_s"][0] == pytest.approx(0.01) and reward[0] != 0 and (reward[1:] == 0).all()
+
+
 def test_seeding_is_per_environment_and_reproducible():
     actions = _actions(50)
     a = _rollout(Heli2DOFVectorEnv(N, **OPTIONS), actions, seed=3)
@@ -130,7 +152,7 @@ def test_partial_reset_and_episode_statistics():
     [
         ({"num_envs": 0}, "num_envs must be a positive whole number"),
         ({"board": "virtual://127.0.0.1:5005"}, "the vector environment simulates only"),
-        ({"autoreset_mode": "sometimes"}, "autoreset_mode must be next_step or same_step"),
+        ({"autoreset_mode": "sometimes"}, "autoreset_mode must be one of next_step, same_step"),
         ({"scenario": "nope"}, "scenario='nope'"),
         ({"randomize": {"plant.mass_kg": {"uniform": [3, 1]}}}, "randomize.plant.mass_kg.uniform"),
     ],

@@ -10,7 +10,9 @@ with seed ``s + e``.
 Autoreset follows Gymnasium 1.x: by default ``NEXT_STEP`` (the step after an
 episode ends resets that environment, ignores its action, and returns its first
 observation with reward 0 and neither flag set); ``autoreset_mode="same_step"``
-resets at once and returns the last observation in ``info["final_obs"]``.
+resets at once and returns the last observation in ``info["final_obs"]``;
+``autoreset_mode="disabled"`` leaves an ended environment alone (reward 0, neither
+flag, its last observation) until ``reset(options={"reset_mask": ...})`` resets it.
 
 ``info`` holds, for every environment, ``true_state`` (N, 4), ``t_s`` (N,),
 ``measured_state`` (N, 4), ``voltage`` (N, 2) and ``status`` (N,): 0 while running,
@@ -40,6 +42,14 @@ from heli2dof.sensors import N_SENSOR_CFG
 
 _NEVER = np.iinfo(np.int64).max
 """Start index of a padding parameter segment: no RK4 step reaches it."""
+
+
+AUTORESET_MODES = {
+    "next_step": AutoresetMode.NEXT_STEP,
+    "same_step": AutoresetMode.SAME_STEP,
+    "disabled": AutoresetMode.DISABLED,
+}
+"""The ``autoreset_mode`` option's names (Gymnasium's ``AutoresetMode`` works too)."""
 
 
 class EpisodeTables:
@@ -130,7 +140,7 @@ class Heli2DOFVectorEnv(VectorEnv):
         As for :class:`~heli2dof.gym.env.Heli2DOFEnv`; a reward function gets the
         batched arrays and returns ``num_envs`` rewards.
     autoreset_mode : str or AutoresetMode
-        ``"next_step"`` (default) or ``"same_step"``.
+        ``"next_step"`` (default), ``"same_step"`` or ``"disabled"``.
     board, render_mode : None
         The vector environment simulates only and does not render.
 
@@ -166,14 +176,12 @@ class Heli2DOFVectorEnv(VectorEnv):
             raise OptionError(
                 f"render_mode: this environment does not render (got {render_mode!r})"
             )
-        try:
-            mode = AutoresetMode(autoreset_mode)
-        except ValueError:
+        mode = AUTORESET_MODES.get(autoreset_mode, autoreset_mode)
+        if not isinstance(mode, AutoresetMode):
             raise OptionError(
-                f"autoreset_mode must be next_step or same_step (got {autoreset_mode!r})"
-            ) from None
-        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
-            raise OptionError(f"autoreset_mode must be next_step or same_step (got {mode.value!r})")
+                f"autoreset_mode must be one of {', '.join(AUTORESET_MODES)} "
+                f"(got {autoreset_mode!r})"
+            )
         self.autoreset_mode = mode
         self.metadata = {
             "autoreset_mode": mode,
@@ -316,13 +324,15 @@ class Heli2DOFVectorEnv(VectorEnv):
             envs = np.flatnonzero(ended)
             self._new_episodes(envs)
             self._todo[:] = np.where(ended, RESET, STEP)
+        elif self.autoreset_mode == AutoresetMode.DISABLED:
+            self._todo[:] = np.where(ended, SKIP, STEP)
         else:
             self._todo[:] = STEP
         self._run(a)
         stepped = self._todo == STEP
         terminated = stepped & (self._status != RUNNING)
         truncated = stepped & ~terminated & (self._k >= self.tables.n[self._table])
-        reward = self._reward.copy()
+        reward = np.where(stepped, self._reward, 0.0)
         if self._reward_fn is not None:
             refs = self.tables.refs[self._table, self._k]
             reward = np.asarray(
@@ -346,5 +356,5 @@ class Heli2DOFVectorEnv(VectorEnv):
             info.update(final_obs=final_obs, final_info=final_info)
             info["_final_obs"] = info["_final_info"] = done.copy()
             done = np.zeros_like(done)
-        self._ended = done
+        self._ended = done | (ended & (self._todo == SKIP))
         return self._obs.copy(), reward, terminated, truncated, info
