@@ -21,7 +21,8 @@ constant one.
 
 Default gains (the rule): ``lambda`` = ``bandwidth_*_rad_s``; ``k = F + eta`` where ``F``
 bounds the acceleration error of a mass error of ``mass_uncertainty`` (a fraction;
-default 1, the mass may double, which covers the paper's +80 % step) at zero pitch, ``F = mass_uncertainty m g l / (J_{eq,p} + m l^2)`` (applied to both
+default 1, the mass may double, which covers the paper's +80 % step) at zero pitch,
+``F = mass_uncertainty m g l / (J_{eq,p} + m l^2)`` (applied to both
 axes), and ``eta`` = ``reaching_rate`` (rad/s^2, the least rate at which ``|s|`` falls
 under that error); the layer's width gives its dynamics the bandwidth ``layer_ratio``
 x ``lambda``: ``phi = k / (layer_ratio lambda)``.

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from heli2dof.actuator import amplifier_output, motor_voltages
+from heli2dof.actuator import N_HEADER, amplifier_output, motor_voltages
 from heli2dof.controllers.layout import MASS_HAT
 from heli2dof.controllers.step import control_step
 from heli2dof.jit import compiled
@@ -79,7 +79,7 @@ def is_diverged(x: tuple[float, float, float, float]) -> bool:
 
 
 @compiled
-def hold_voltages(
+def hold_actuated(
     x: tuple[float, float, float, float],
     i0: int,
     i1: int,
@@ -117,6 +117,31 @@ def hold_voltages(
         if is_diverged(x):
             return x, i + 1, True
     return x, i1, False
+
+
+@compiled
+def hold_voltages(
+    x: tuple[float, float, float, float],
+    i0: int,
+    i1: int,
+    v_pitch: float,
+    v_yaw: float,
+    h: float,
+    param_rows: np.ndarray,
+    param_start: np.ndarray,
+    dist_start: np.ndarray,
+    dist_end: np.ndarray,
+    dist_torque: np.ndarray,
+) -> tuple[tuple[float, float, float, float], int, bool]:
+    """:func:`hold_actuated` with no actuator: the motors take the voltages as they are.
+
+    What the virtual helicopter and the learning environments step (they do not model
+    ``[actuator]``).
+    """
+    return hold_actuated(
+        x, i0, i1, v_pitch, v_yaw, h, param_rows, param_start, dist_start, dist_end,
+        dist_torque, np.zeros(N_HEADER),
+    )  # fmt: skip
 
 
 @compiled
@@ -201,7 +226,7 @@ def run_samples(
         out_mass[k, 1] = p[MASS]
         out_clipped[k, 0], out_clipped[k, 1] = cp, cy
         ap, ay = amplifier_output(actuator, k, vp, vy, actuator_noise, p[V_PITCH_MAX], p[V_YAW_MAX])
-        xt, i_end, diverged = hold_voltages(
+        xt, i_end, diverged = hold_actuated(
             xt, i0, i0 + substeps, ap, ay, h,
             param_rows, param_start, dist_start, dist_end, dist_torque, actuator,
         )  # fmt: skip
@@ -266,7 +291,7 @@ def measure_into(
 
 
 @compiled
-def hold_sample(
+def hold_sample_actuated(
     k: int,
     x: np.ndarray,
     vp: float,
@@ -310,7 +335,7 @@ def hold_sample(
     out_clipped[k, 0], out_clipped[k, 1] = cp, cy
     p = param_rows[seg]
     ap, ay = amplifier_output(actuator, k, vp, vy, actuator_noise, p[V_PITCH_MAX], p[V_YAW_MAX])
-    xt, i_end, diverged = hold_voltages(
+    xt, i_end, diverged = hold_actuated(
         xt, i0, i0 + substeps, ap, ay, h, param_rows, param_start, dist_start, dist_end,
         dist_torque, actuator,
     )  # fmt: skip
@@ -320,3 +345,36 @@ def hold_sample(
     if k + 1 < noise.shape[0]:
         measure_into(k + 1, x, sensor_cfg, sensor_state, noise, y)
     return -1
+
+
+@compiled
+def hold_sample(
+    k: int,
+    x: np.ndarray,
+    vp: float,
+    vy: float,
+    cp: bool,
+    cy: bool,
+    mass_hat: float,
+    substeps: int,
+    h: float,
+    param_rows: np.ndarray,
+    param_start: np.ndarray,
+    dist_start: np.ndarray,
+    dist_end: np.ndarray,
+    dist_torque: np.ndarray,
+    sensor_cfg: np.ndarray,
+    sensor_state: np.ndarray,
+    noise: np.ndarray,
+    y: np.ndarray,
+    out_x: np.ndarray,
+    out_v: np.ndarray,
+    out_mass: np.ndarray,
+    out_clipped: np.ndarray,
+) -> int:
+    """:func:`hold_sample_actuated` with no actuator (what the learning environments step)."""
+    return hold_sample_actuated(
+        k, x, vp, vy, cp, cy, mass_hat, substeps, h, param_rows, param_start, dist_start,
+        dist_end, dist_torque, sensor_cfg, sensor_state, noise, np.zeros(N_HEADER),
+        np.zeros((1, 2)), y, out_x, out_v, out_mass, out_clipped,
+    )  # fmt: skip

@@ -10,7 +10,7 @@ The built-in laws run inside the compiled loop
 (:func:`~heli2dof.engine.kernel.run_samples`). A controller class
 (:mod:`heli2dof.controllers.interface`) is called from Python once per sample;
 the plant's half of the sample is one compiled call
-(:func:`~heli2dof.engine.kernel.hold_sample`).
+(:func:`~heli2dof.engine.kernel.hold_sample_actuated`).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from heli2dof.controllers.interface import (
 )
 from heli2dof.controllers.layout import MASS_HAT
 from heli2dof.controllers.pair import ControllerPair
-from heli2dof.engine.kernel import hold_sample, measure_into, run_samples
+from heli2dof.engine.kernel import hold_sample_actuated, measure_into, run_samples
 from heli2dof.engine.result import SimulationResult
 from heli2dof.engine.simulate import allocate_outputs, kernel_inputs
 from heli2dof.params import V_PITCH_MAX, V_YAW_MAX
@@ -268,7 +268,7 @@ class ClosedLoop:
             ym.setflags(write=False)
             vp, vy, cp, cy = sample(k * ts, ym, refs[k], (vmax[k, 0], vmax[k, 1]))
             self.k = k + 1
-            div = hold_sample(k, x, vp, vy, cp, cy, math.nan, *plant)
+            div = hold_sample_actuated(k, x, vp, vy, cp, cy, math.nan, *plant)
             if div >= 0:
                 self.diverged_step = div
                 return
