@@ -164,6 +164,17 @@ def nominal_belief(scenario: Mapping[str, Any]) -> dict[str, Any]:
     }
 
 
+def _nominal(scenario: Mapping[str, Any], parsed: Any, key: str, where: str) -> float:
+    """The base scenario's numeric value of ``key``, or an error naming ``where``."""
+    try:
+        centre = base_value(scenario, parsed, key)
+    except KeyError:
+        raise _fail(where, f"names no scenario key ({key})") from None
+    if not is_number(centre):
+        raise _fail(where, f"needs a number at {key} (got {centre!r})")
+    return float(centre)
+
+
 def _sweep_tests(entry: dict, prefix: str, common: dict[str, Any]) -> list[Test]:
     sweep = _table(entry["sweep"], f"{prefix}sweep")
     where = f"{prefix}sweep."
@@ -193,13 +204,7 @@ def _sweep_tests(entry: dict, prefix: str, common: dict[str, Any]) -> list[Test]
             values = {}
             for key in keys:
                 if relative:
-                    try:
-                        centre = base_value(scenario, parsed, key)
-                    except KeyError:
-                        raise _fail(f"{where}key", f"names no scenario key ({key})") from None
-                    if not is_number(centre):
-                        raise _fail(f"{where}relative", f"needs a number at {key}")
-                    values[key] = centre * (1.0 + size)
+                    values[key] = _nominal(scenario, parsed, key, f"{where}key") * (1.0 + size)
                 else:
                     values[key] = size
             points.append(Point(values=values, size=float(size)))
@@ -232,12 +237,7 @@ def _monte_carlo_test(entry: dict, prefix: str, common: dict[str, Any], seed: in
     scenario, parsed = common["scenario"], parse_scenario(common["scenario"])
     random = []
     for key in keys:
-        try:
-            centre = base_value(scenario, parsed, key)
-        except KeyError:
-            raise _fail(f"{where}keys", f"names no scenario key ({key})") from None
-        if not is_number(centre):
-            raise _fail(f"{where}keys", f"needs a number at {key}")
+        centre = _nominal(scenario, parsed, key, f"{where}keys")
         lo, hi = sorted((centre * (1 - spread), centre * (1 + spread)))
         random.append(RandomKey(key, "uniform", lo, hi))
     draws = SweepSpec(
