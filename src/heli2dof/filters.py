@@ -19,7 +19,7 @@ from __future__ import annotations
 from heli2dof.jit import compiled
 
 
-@compiled
+@compiled(inline="always")
 def second_order_step(
     y: float, v: float, u: float, omega: float, zeta: float, ts: float
 ) -> tuple[float, float]:

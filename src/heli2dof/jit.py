@@ -23,6 +23,7 @@ import hashlib
 import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 from numba import njit
 from numba.core import config
@@ -69,18 +70,25 @@ def _package_cache() -> Iterator[None]:
         config.CACHE_DIR = previous
 
 
-def _decorator(**extra: bool) -> Callable:
-    jit = njit(**_OPTIONS, **extra)
-
-    def decorate(fn: Callable) -> Callable:
+def _decorator(**extra: Any) -> Callable:
+    def decorate(fn: Callable | None = None, /, **options: Any) -> Callable:
+        if fn is None:  # used with options: @compiled(inline="always")
+            return _decorator(**extra, **options)
         with _package_cache():
-            return jit(fn)
+            return njit(**_OPTIONS, **extra)(fn)
 
     return decorate
 
 
 compiled = _decorator()
-"""``njit(cache=True, error_model="numpy")`` with the package's cache folder."""
+"""``njit(cache=True, error_model="numpy")`` with the package's cache folder.
+
+Used bare (``@compiled``) or with further numba options for the hot loop:
+``@compiled(inline="always")`` for a small helper that the loop must not call
+through a function boundary (arrays crossing one are reference-counted), and
+``@compiled(_nrt=False)`` for an entry point that allocates nothing, which then
+carries no reference counting at all.
+"""
 
 compiled_parallel = _decorator(parallel=True)
 """:data:`compiled` plus ``parallel=True`` (for ``prange`` loops)."""

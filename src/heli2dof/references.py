@@ -19,13 +19,60 @@ backward Euler at the controller's sample time and starts at rest at ``r(0)``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from heli2dof.filters import second_order_step
-from heli2dof.scenario import ReferenceSpec
+from heli2dof.jit import compiled
+from heli2dof.scenario import REFERENCE_SHAPES, ReferenceSpec
+
+CONSTANT, SQUARE, SINE, SAWTOOTH = (REFERENCE_SHAPES.index(s) for s in REFERENCE_SHAPES)
 
 
-def reference_signal(spec: ReferenceSpec, t: np.ndarray) -> np.ndarray:
+@compiled
+def _evaluate(
+    t: np.ndarray, shape: int, a: float, o: float, period: float, out: np.ndarray
+) -> None:
+    """Write ``(r, r', r'')`` at times ``t`` (s) into the rows of ``out`` (shape (N, 3))."""
+    w = 2.0 * np.pi / period
+    for k in range(t.size):
+        tk = t[k]
+        r, dr, ddr = o, 0.0, 0.0
+        if shape == SQUARE:
+            r = o + a if np.mod(tk, period) < period / 2 else o - a
+        elif shape == SINE:
+            r = o + a * math.sin(w * tk)
+            dr = a * w * math.cos(w * tk)
+            ddr = -a * w * w * math.sin(w * tk)
+        elif shape == SAWTOOTH:
+            phase = tk / period
+            r = o + a * (2.0 * (phase - math.floor(phase)) - 1.0)
+            dr = 2.0 * a / period
+        out[k, 0], out[k, 1], out[k, 2] = r, dr, ddr
+
+
+@compiled
+def _prefilter(r: np.ndarray, omega: float, ts: float, out: np.ndarray) -> None:
+    """The filtered ``(y, y', y'')`` of the samples ``r`` into ``out`` (may be ``r``'s rows)."""
+    w = omega
+    y, v = r[0], 0.0
+    for k in range(r.size):
+        rk = r[k]
+        if k > 0:
+            y, v = second_order_step(y, v, rk, w, 1.0, ts)
+        out[k, 0], out[k, 1], out[k, 2] = y, v, w * w * (rk - y) - 2.0 * w * v
+
+
+def _shape_code(spec: ReferenceSpec) -> int:
+    if spec.shape not in REFERENCE_SHAPES:
+        raise ValueError(f"unknown reference shape {spec.shape!r}")
+    return REFERENCE_SHAPES.index(spec.shape)
+
+
+def reference_signal(
+    spec: ReferenceSpec, t: np.ndarray, out: np.ndarray | None = None
+) -> np.ndarray:
     """Evaluate a reference without prefilter.
 
     Parameters
@@ -34,30 +81,18 @@ def reference_signal(spec: ReferenceSpec, t: np.ndarray) -> np.ndarray:
         The reference (degrees in the spec).
     t : ndarray, shape (N,)
         Times (s).
+    out : ndarray, shape (N, 3), optional
+        Where to write (e.g. one axis of a run's ``(N, 2, 3)`` references).
 
     Returns
     -------
     ndarray, shape (N, 3)
         Columns r (rad), r' (rad/s), r'' (rad/s^2).
     """
-    t = np.asarray(t, dtype=float)
-    a, o, period = np.radians(spec.amplitude_deg), np.radians(spec.offset_deg), spec.period_s
-    out = np.zeros((t.size, 3))
-    if spec.shape == "constant":
-        out[:, 0] = o
-    elif spec.shape == "square":
-        out[:, 0] = np.where(np.mod(t, period) < period / 2, o + a, o - a)
-    elif spec.shape == "sine":
-        w = 2.0 * np.pi / period
-        out[:, 0] = o + a * np.sin(w * t)
-        out[:, 1] = a * w * np.cos(w * t)
-        out[:, 2] = -a * w * w * np.sin(w * t)
-    elif spec.shape == "sawtooth":
-        phase = t / period
-        out[:, 0] = o + a * (2.0 * (phase - np.floor(phase)) - 1.0)
-        out[:, 1] = 2.0 * a / period
-    else:
-        raise ValueError(f"unknown reference shape {spec.shape!r}")
+    t = np.ascontiguousarray(t, dtype=float).reshape(-1)
+    out = np.empty((t.size, 3)) if out is None else out
+    a, o = math.radians(spec.amplitude_deg), math.radians(spec.offset_deg)
+    _evaluate(t, _shape_code(spec), a, o, float(spec.period_s), out)
     return out
 
 
@@ -69,25 +104,32 @@ def prefilter(r: np.ndarray, omega_rad_s: float, ts: float) -> np.ndarray:
     ndarray, shape (N, 3)
         The filtered ``y``, ``y'`` and ``y''`` at the samples.
     """
-    w = omega_rad_s
-    out = np.empty((r.size, 3))
-    y, v = float(r[0]), 0.0
-    for k, rk in enumerate(r):
-        if k > 0:
-            y, v = second_order_step(y, v, float(rk), w, 1.0, ts)
-        out[k] = y, v, w * w * (rk - y) - 2.0 * w * v
+    out = np.empty((len(r), 3))
+    _prefilter(np.ascontiguousarray(r, dtype=float), float(omega_rad_s), float(ts), out)
     return out
 
 
-def reference_samples(spec: ReferenceSpec, n_samples: int, ts: float) -> np.ndarray:
+def reference_samples(
+    spec: ReferenceSpec, n_samples: int, ts: float, out: np.ndarray | None = None
+) -> np.ndarray:
     """The reference at the sample times ``t_k = k ts``, prefiltered if the spec asks.
 
     Returns
     -------
     ndarray, shape (n_samples, 3)
+        ``out`` when given.
     """
-    t = np.arange(n_samples) * ts
-    raw = reference_signal(spec, t)
+    raw = reference_signal(spec, np.arange(n_samples) * ts, out)
     if spec.prefilter_rad_s > 0:
-        return prefilter(raw[:, 0], spec.prefilter_rad_s, ts)
+        _prefilter(np.ascontiguousarray(raw[:, 0]), float(spec.prefilter_rad_s), float(ts), raw)
     return raw
+
+
+def run_references(
+    pitch: ReferenceSpec, yaw: ReferenceSpec, n_samples: int, ts: float
+) -> np.ndarray:
+    """Both axes' references at the samples, shape ``(n_samples, 2, 3)`` (pitch, yaw)."""
+    refs = np.empty((n_samples, 2, 3))
+    reference_samples(pitch, n_samples, ts, refs[:, 0, :])
+    reference_samples(yaw, n_samples, ts, refs[:, 1, :])
+    return refs

@@ -64,19 +64,19 @@ def sensor_arrays(
     return cfg, state, noise
 
 
-@compiled
+@compiled(inline="always")
 def encoder_counts(angle: float, origin: float, step: float) -> int:
     """Count of an encoder zeroed at ``origin`` (rad) with ``step`` rad per count at ``angle``."""
     return math.floor((angle - origin) / step + 0.5)
 
 
-@compiled
+@compiled(inline="always")
 def counts_angle(counts: float, origin: float, step: float) -> float:
     """Angle (rad) that an encoder zeroed at ``origin`` with ``step`` rad per count reports."""
     return origin + step * counts
 
 
-@compiled
+@compiled(inline="always")
 def quantize(angle: float, origin: float, step: float) -> float:
     """Angle (rad) as an encoder counting from ``origin`` with ``step`` rad per count reports it.
 
@@ -86,7 +86,7 @@ def quantize(angle: float, origin: float, step: float) -> float:
     return counts_angle(encoder_counts(angle, origin, step), origin, step)
 
 
-@compiled
+@compiled(inline="always")
 def filtered_rates(
     cfg: np.ndarray, state: np.ndarray, pitch: float, yaw: float, first: bool
 ) -> tuple[float, float]:
@@ -100,7 +100,7 @@ def filtered_rates(
     return state[1], state[3]
 
 
-@compiled
+@compiled(inline="always")
 def measure(
     cfg: np.ndarray,
     state: np.ndarray,

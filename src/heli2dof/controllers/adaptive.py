@@ -25,7 +25,7 @@ ADAPTATION_SIGNS: dict[str, float] = {"corrected": 1.0, "paper": -1.0}
 """Sign of the update for each ``law`` name."""
 
 
-@compiled
+@compiled(inline="always")
 def mass_update(
     m_hat: float, e2: float, phi: float, gamma: float, sign: float, ts: float, lo: float, hi: float
 ) -> float:

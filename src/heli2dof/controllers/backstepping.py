@@ -23,7 +23,7 @@ from __future__ import annotations
 from heli2dof.jit import compiled
 
 
-@compiled
+@compiled(inline="always")
 def tracking_errors(
     r: float, dr: float, y: float, dy: float, chi: float, c1: float, lam: float
 ) -> tuple[float, float]:
@@ -35,7 +35,7 @@ def tracking_errors(
     return e1, c1 * e1 + dr + lam * chi - dy
 
 
-@compiled
+@compiled(inline="always")
 def commanded_acceleration(
     e1: float, e2: float, chi: float, ddr: float, c1: float, c2: float, lam: float
 ) -> float:

@@ -87,7 +87,7 @@ def design_gain(params: PlantParams, q: np.ndarray, r: np.ndarray) -> np.ndarray
     return gain
 
 
-@compiled
+@compiled(inline="always")
 def lqr_voltage(
     axis: int,
     gain: np.ndarray,

@@ -46,7 +46,7 @@ from heli2dof.model.dynamics import bias_torques, inertias, pitch_mass_regressor
 from heli2dof.params import K_PP, K_PY, K_YP, K_YY, L_CM, MASS, G
 
 
-@compiled
+@compiled(inline="always")
 def _axis_voltage(
     axis: int,
     law: int,
@@ -68,7 +68,7 @@ def _axis_voltage(
     return cfg[V_OPEN_PITCH] if axis == 0 else cfg[V_OPEN_YAW]
 
 
-@compiled
+@compiled(inline="always")
 def control_step(
     laws: np.ndarray,
     cfg: np.ndarray,

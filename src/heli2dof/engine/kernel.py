@@ -27,7 +27,7 @@ MAX_RATE_RAD_S = 1000.0
 """A rate above this (rad/s) counts as divergence."""
 
 
-@compiled
+@compiled(inline="always")
 def _shifted(
     x: tuple[float, float, float, float], k: tuple[float, float, float, float], f: float
 ) -> tuple[float, float, float, float]:
@@ -35,7 +35,7 @@ def _shifted(
     return x[0] + f * k[0], x[1] + f * k[1], x[2] + f * k[2], x[3] + f * k[3]
 
 
-@compiled
+@compiled(inline="always")
 def rk4_step(
     x: tuple[float, float, float, float], tau: tuple[float, float], p: np.ndarray, h: float
 ) -> tuple[float, float, float, float]:
@@ -53,7 +53,7 @@ def rk4_step(
     return _shifted(x, slope, h / 6.0)
 
 
-@compiled
+@compiled(inline="always")
 def external_torque(
     i: int, starts: np.ndarray, ends: np.ndarray, torques: np.ndarray
 ) -> tuple[float, float]:
@@ -66,7 +66,7 @@ def external_torque(
     return tp, ty
 
 
-@compiled
+@compiled(inline="always")
 def is_diverged(x: tuple[float, float, float, float]) -> bool:
     """True for a non-finite state or a rate above :data:`MAX_RATE_RAD_S`."""
     for v in x:
@@ -75,7 +75,7 @@ def is_diverged(x: tuple[float, float, float, float]) -> bool:
     return abs(x[1]) > MAX_RATE_RAD_S or abs(x[3]) > MAX_RATE_RAD_S
 
 
-@compiled
+@compiled(inline="always")
 def hold_voltages(
     x: tuple[float, float, float, float],
     i0: int,
@@ -113,7 +113,7 @@ def hold_voltages(
     return x, i1, False
 
 
-@compiled
+@compiled(_nrt=False)
 def run_samples(
     k0: int,
     k1: int,
@@ -238,7 +238,7 @@ def run_closed_loop(
     )  # fmt: skip
 
 
-@compiled
+@compiled(inline="always")
 def measure_into(
     k: int,
     x: np.ndarray,
@@ -252,7 +252,7 @@ def measure_into(
     y[0], y[1], y[2], y[3] = measure(sensor_cfg, sensor_state, xt, noise[k, 0], noise[k, 1], k == 0)
 
 
-@compiled
+@compiled(_nrt=False)
 def hold_sample(
     k: int,
     x: np.ndarray,

@@ -10,7 +10,7 @@ import numpy as np
 from heli2dof.controllers.pair import ControllerPair
 from heli2dof.engine.result import SimulationResult
 from heli2dof.model.point_mass import add_point_mass
-from heli2dof.references import reference_samples
+from heli2dof.references import run_references
 from heli2dof.scenario import ControllerSpec, Scenario
 from heli2dof.sensors import sensor_arrays
 
@@ -71,13 +71,7 @@ def kernel_inputs(scenario: Scenario) -> KernelInputs:
     x0 = scenario.initial.to_state()
     rows, starts = parameter_schedule(scenario)
     dist = scenario.disturbances
-    refs = np.stack(
-        [
-            reference_samples(scenario.reference_pitch, n, ts),
-            reference_samples(scenario.reference_yaw, n, ts),
-        ],
-        axis=1,
-    )
+    refs = run_references(scenario.reference_pitch, scenario.reference_yaw, n, ts)
     # a controller class runs outside the compiled laws: their arrays are then a
     # placeholder (open loop) that no sample reads
     spec = PLACEHOLDER if scenario.controller.is_class else scenario.controller
@@ -92,7 +86,7 @@ def kernel_inputs(scenario: Scenario) -> KernelInputs:
         dist_start=np.array([step_index(d.t_s, h) for d in dist], dtype=np.int64),
         dist_end=np.array([step_index(d.t_s + d.duration_s, h) for d in dist], dtype=np.int64),
         dist_torque=np.array([[d.pitch_torque_Nm, d.yaw_torque_Nm] for d in dist]).reshape(-1, 2),
-        refs=np.ascontiguousarray(refs),
+        refs=refs,
         laws=ctrl.laws,
         cfg=ctrl.cfg,
         gain=ctrl.gain,

@@ -30,7 +30,7 @@ from heli2dof.jit import compiled
 from heli2dof.params import B_PITCH, B_YAW, J_PITCH, J_YAW, K_PP, K_PY, K_YP, K_YY, L_CM, MASS, G
 
 
-@compiled
+@compiled(inline="always")
 def inertias(theta: float, p: np.ndarray) -> tuple[float, float]:
     """Pitch and yaw inertias about the pivot at pitch ``theta`` (rad).
 
@@ -44,7 +44,7 @@ def inertias(theta: float, p: np.ndarray) -> tuple[float, float]:
     return p[J_PITCH] + ml2, p[J_YAW] + ml2 * c * c
 
 
-@compiled
+@compiled(inline="always")
 def bias_torques(theta: float, dtheta: float, dpsi: float, p: np.ndarray) -> tuple[float, float]:
     """Damping, gravity and Coriolis/centrifugal torques ``h`` in ``M x'' = tau - h``.
 
@@ -69,13 +69,13 @@ def bias_torques(theta: float, dtheta: float, dpsi: float, p: np.ndarray) -> tup
     return h_p, h_y
 
 
-@compiled
+@compiled(inline="always")
 def input_torques(v_p: float, v_y: float, p: np.ndarray) -> tuple[float, float]:
     """Generalised torques ``(tau_p, tau_y)`` (N m) of the motor voltages (V)."""
     return p[K_PP] * v_p + p[K_PY] * v_y, p[K_YP] * v_p + p[K_YY] * v_y
 
 
-@compiled
+@compiled(inline="always")
 def state_derivative(
     x: tuple[float, float, float, float], tau: tuple[float, float], p: np.ndarray
 ) -> tuple[float, float, float, float]:
@@ -102,7 +102,7 @@ def state_derivative(
     return dtheta, (tau[0] - h_p) / m_p, dpsi, (tau[1] - h_y) / m_y
 
 
-@compiled
+@compiled(inline="always")
 def pitch_mass_regressor(theta: float, dpsi: float, accel: float, p: np.ndarray) -> float:
     r"""Sensitivity of the pitch torque ``M_p accel + h_p`` to the mass.
 
