@@ -54,7 +54,8 @@ def test_plain_python_aibs_matches_the_compiled_law() -> None:
     assert np.max(np.abs(user.x - ref.x)) <= 1e-9
     # the estimate moved, toward the new mass, and the user's signal follows the built-in one
     assert ref.mass_hat[-1] > 1.5
-    np.testing.assert_allclose(user.signals["mass_hat_kg"][:-1], ref.mass_hat[1:], atol=1e-9)
+    # (the class reports its estimate after each update: the one the next sample uses)
+    np.testing.assert_allclose(user.mass_hat[:-1], ref.mass_hat[1:], atol=1e-9)
 
 
 def test_signals_are_extra_csv_columns_after_the_standard_ones(tmp_path: Path) -> None:
@@ -70,7 +71,8 @@ def test_signals_are_extra_csv_columns_after_the_standard_ones(tmp_path: Path) -
         header = next(csv.reader(fh))
     from heli2dof.engine.result import CSV_COLUMNS
 
-    assert tuple(header) == (*CSV_COLUMNS, "ctrl_mass_hat_kg", "ctrl_chi_pitch")
+    # the mass_hat_kg signal fills the standard column; the others follow it
+    assert tuple(header) == (*CSV_COLUMNS, "ctrl_chi_pitch")
 
 
 def test_steppable_loop_in_pieces_is_bitwise_one_run() -> None:
@@ -178,3 +180,21 @@ def test_registered_name_resolves_and_is_listed(monkeypatch) -> None:
 def test_shipped_scenario_loads_unchanged() -> None:
     s = load_scenario("fig09_aibs_square")
     assert not s.controller.is_class and s.controller.pitch == "aibs"
+
+
+def test_compiled_user_law_runs_in_the_loop_and_matches_the_builtin_law() -> None:
+    user = simulate(user_scenario(cls="my_compiled.py:CompiledBackstepping"))
+    ref = simulate(builtin_scenario("ibs", "ibs"))
+    assert np.max(np.abs(user.x - ref.x)) <= 1e-9
+    assert np.array_equal(user.clipped, ref.clipped)
+    python = simulate(user_scenario())
+    np.testing.assert_allclose(user.signals["chi_pitch"][1:], python.signals["chi_pitch"][:-1])
+
+
+def test_compiled_user_law_steps_in_pieces_bitwise() -> None:
+    scenario = user_scenario(cls="my_compiled.py:CompiledBackstepping")
+    whole = simulate(scenario)
+    loop = ClosedLoop(scenario)
+    for k_end in (1, 400, 401, None):
+        loop.run(k_end)
+    assert np.array_equal(whole.x, loop.result().x)

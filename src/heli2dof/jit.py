@@ -74,8 +74,10 @@ def _decorator(**extra: Any) -> Callable:
     def decorate(fn: Callable | None = None, /, **options: Any) -> Callable:
         if fn is None:  # used with options: @compiled(inline="always")
             return _decorator(**extra, **options)
+        options = {**_OPTIONS, **extra}
+        signature = options.pop("signature", None)
         with _package_cache():
-            return njit(**_OPTIONS, **extra)(fn)
+            return (njit(signature, **options) if signature else njit(**options))(fn)
 
     return decorate
 
@@ -87,7 +89,9 @@ Used bare (``@compiled``) or with further numba options for the hot loop:
 ``@compiled(inline="always")`` for a small helper that the loop must not call
 through a function boundary (arrays crossing one are reference-counted), and
 ``@compiled(_nrt=False)`` for an entry point that allocates nothing, which then
-carries no reference counting at all.
+carries no reference counting at all. ``@compiled(signature=sig)`` compiles (or loads
+from the cache) for that one numba signature at once, as a compiled controller's
+functions must be to be passed into the loop as first-class functions.
 """
 
 compiled_parallel = _decorator(parallel=True)

@@ -429,11 +429,12 @@ def _parse_controller_class(table: dict[str, Any], folder: Path | None) -> dict[
             )
     name = canonical_name(_string(table["class"], "controller.class"), folder)
     cls = resolve(name)
-    for method in ("reset", "step"):
-        if not callable(getattr(cls, method, None)):
-            raise ScenarioError(
-                f"controller.class = {table['class']!r}: {name} has no {method}() method"
-            )
+    has = [m for m in ("reset", "step", "compiled_law") if callable(getattr(cls, m, None))]
+    if "reset" not in has or ("step" not in has and "compiled_law" not in has):
+        raise ScenarioError(
+            f"controller.class = {table['class']!r}: {name} needs reset() and step() "
+            "(or compiled_law())"
+        )
     options = dict(_table(table.get("options", {}), "controller.options"))
     return {"class_name": name, "options": options, "pitch": "", "yaw": ""}
 

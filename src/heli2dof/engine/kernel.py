@@ -12,9 +12,12 @@ A non-finite state or a rate above :data:`MAX_RATE_RAD_S` stops the run.
 
 from __future__ import annotations
 
+import functools
 import math
+from typing import Any
 
 import numpy as np
+from numba import types
 
 from heli2dof.controllers.layout import MASS_HAT
 from heli2dof.controllers.step import control_step
@@ -113,6 +116,50 @@ def hold_voltages(
     return x, i1, False
 
 
+@compiled(inline="always")
+def segment(param_start: np.ndarray, seg: int, i: int) -> int:
+    """The parameter segment in force at RK4 step ``i``, searching on from ``seg``."""
+    while seg + 1 < param_start.size and param_start[seg + 1] <= i:
+        seg += 1
+    return seg
+
+
+@compiled(inline="always")
+def record_and_hold(
+    k: int,
+    x: tuple[float, float, float, float],
+    vp: float,
+    vy: float,
+    cp: bool,
+    cy: bool,
+    mass_true: float,
+    substeps: int,
+    h: float,
+    param_rows: np.ndarray,
+    param_start: np.ndarray,
+    dist_start: np.ndarray,
+    dist_end: np.ndarray,
+    dist_torque: np.ndarray,
+    out_x: np.ndarray,
+    out_v: np.ndarray,
+    out_mass: np.ndarray,
+    out_clipped: np.ndarray,
+) -> tuple[tuple[float, float, float, float], int, bool]:
+    """Write row ``k`` (state, held voltages, true mass, clipping), then hold the voltages.
+
+    Returns :func:`hold_voltages`' ``(x, steps, diverged)`` for the sample.
+    """
+    out_x[k, 0], out_x[k, 1], out_x[k, 2], out_x[k, 3] = x
+    out_v[k, 0], out_v[k, 1] = vp, vy
+    out_mass[k, 1] = mass_true
+    out_clipped[k, 0], out_clipped[k, 1] = cp, cy
+    i0 = k * substeps
+    return hold_voltages(
+        x, i0, i0 + substeps, vp, vy, h, param_rows, param_start, dist_start, dist_end,
+        dist_torque,
+    )  # fmt: skip
+
+
 @compiled(_nrt=False)
 def run_samples(
     k0: int,
@@ -178,21 +225,16 @@ def run_samples(
     seg = 0
     for k in range(k0, k1):
         i0 = k * substeps
-        while seg + 1 < param_start.size and param_start[seg + 1] <= i0:
-            seg += 1
+        seg = segment(param_start, seg, i0)
         p = param_rows[seg]
         xm = measure(sensor_cfg, sensor_state, xt, noise[k, 0], noise[k, 1], k == 0)
         out_mass[k, 0] = cstate[MASS_HAT]
         vp, vy, cp, cy = control_step(
             laws, cfg, gain, model, cstate, xm, refs[k], p[V_PITCH_MAX], p[V_YAW_MAX]
         )
-        out_x[k, 0], out_x[k, 1], out_x[k, 2], out_x[k, 3] = xt
-        out_v[k, 0], out_v[k, 1] = vp, vy
-        out_mass[k, 1] = p[MASS]
-        out_clipped[k, 0], out_clipped[k, 1] = cp, cy
-        xt, i_end, diverged = hold_voltages(
-            xt, i0, i0 + substeps, vp, vy, h,
-            param_rows, param_start, dist_start, dist_end, dist_torque,
+        xt, i_end, diverged = record_and_hold(
+            k, xt, vp, vy, cp, cy, p[MASS], substeps, h, param_rows, param_start,
+            dist_start, dist_end, dist_torque, out_x, out_v, out_mass, out_clipped,
         )  # fmt: skip
         if diverged:
             x[0], x[1], x[2], x[3] = xt
@@ -284,18 +326,12 @@ def hold_sample(
     and, when there is a next sample, its measurement in ``y``. Returns the RK4 step
     index (counted from 1) after which the state diverged, or -1.
     """
-    i0 = k * substeps
-    seg = 0
-    while seg + 1 < param_start.size and param_start[seg + 1] <= i0:
-        seg += 1
-    xt = (x[0], x[1], x[2], x[3])
-    out_x[k, 0], out_x[k, 1], out_x[k, 2], out_x[k, 3] = xt
-    out_v[k, 0], out_v[k, 1] = vp, vy
-    out_mass[k, 0], out_mass[k, 1] = mass_hat, param_rows[seg, MASS]
-    out_clipped[k, 0], out_clipped[k, 1] = cp, cy
-    xt, i_end, diverged = hold_voltages(
-        xt, i0, i0 + substeps, vp, vy, h, param_rows, param_start, dist_start, dist_end,
-        dist_torque,
+    seg = segment(param_start, 0, k * substeps)
+    out_mass[k, 0] = mass_hat
+    xt, i_end, diverged = record_and_hold(
+        k, (x[0], x[1], x[2], x[3]), vp, vy, cp, cy, param_rows[seg, MASS], substeps, h,
+        param_rows, param_start, dist_start, dist_end, dist_torque, out_x, out_v, out_mass,
+        out_clipped,
     )  # fmt: skip
     x[0], x[1], x[2], x[3] = xt
     if diverged:
@@ -303,3 +339,86 @@ def hold_sample(
     if k + 1 < noise.shape[0]:
         measure_into(k + 1, x, sensor_cfg, sensor_state, noise, y)
     return -1
+
+
+def _run_law_samples(
+    k0: int,
+    k1: int,
+    x: np.ndarray,
+    substeps: int,
+    h: float,
+    param_rows: np.ndarray,
+    param_start: np.ndarray,
+    dist_start: np.ndarray,
+    dist_end: np.ndarray,
+    dist_torque: np.ndarray,
+    refs: np.ndarray,
+    ts: float,
+    step: Any,
+    applied: Any,
+    params: np.ndarray,
+    state: np.ndarray,
+    signals: np.ndarray,
+    sensor_cfg: np.ndarray,
+    sensor_state: np.ndarray,
+    noise: np.ndarray,
+    out_x: np.ndarray,
+    out_v: np.ndarray,
+    out_mass: np.ndarray,
+    out_clipped: np.ndarray,
+) -> tuple[int, int, int]:
+    """:func:`run_samples` with a compiled law (:mod:`heli2dof.controllers.compiled`).
+
+    ``step`` and ``applied`` are the law's first-class functions, ``params`` and
+    ``state`` its arrays (``state`` is updated), ``signals`` (shape (N, S)) gets row
+    ``k`` filled by ``step`` at sample ``k``, and ``ts`` is the sample time (s). The
+    voltages are clipped here to the limits of the true parameters, as for the
+    built-in laws. Returns ``(k_end, diverged_step, bad_sample)``: as
+    :func:`run_samples`, plus the sample at which ``step`` returned a non-finite
+    voltage (the loop stops before holding it), or -1.
+    """
+    xt = (x[0], x[1], x[2], x[3])
+    seg = 0
+    for k in range(k0, k1):
+        i0 = k * substeps
+        seg = segment(param_start, seg, i0)
+        p = param_rows[seg]
+        xm = measure(sensor_cfg, sensor_state, xt, noise[k, 0], noise[k, 1], k == 0)
+        vp, vy = step(k * ts, xm, refs[k], params, state, signals[k])
+        if not (math.isfinite(vp) and math.isfinite(vy)):
+            x[0], x[1], x[2], x[3] = xt
+            return k, -1, k
+        mp, my = p[V_PITCH_MAX], p[V_YAW_MAX]
+        cp, cy = abs(vp) > mp, abs(vy) > my
+        vp, vy = min(max(vp, -mp), mp), min(max(vy, -my), my)
+        applied(vp, vy, cp, cy, params, state)
+        out_mass[k, 0] = math.nan
+        xt, i_end, diverged = record_and_hold(
+            k, xt, vp, vy, cp, cy, p[MASS], substeps, h, param_rows, param_start,
+            dist_start, dist_end, dist_torque, out_x, out_v, out_mass, out_clipped,
+        )  # fmt: skip
+        if diverged:
+            x[0], x[1], x[2], x[3] = xt
+            return k + 1, i_end, -1
+    x[0], x[1], x[2], x[3] = xt
+    return k1, -1, -1
+
+
+@functools.cache
+def law_loop() -> Any:
+    """:func:`_run_law_samples` compiled for its one signature (built at first use)."""
+    from heli2dof.controllers.compiled import APPLIED_SIGNATURE, STEP_SIGNATURE
+
+    f8, i8 = types.float64, types.int64
+
+    def arr(dtype: Any, ndim: int) -> Any:
+        return types.Array(dtype, ndim, "C")
+
+    signature = types.UniTuple(i8, 3)(
+        i8, i8, arr(f8, 1), i8, f8, arr(f8, 2), arr(i8, 1), arr(i8, 1), arr(i8, 1),
+        arr(f8, 2), arr(f8, 3), f8, types.FunctionType(STEP_SIGNATURE),
+        types.FunctionType(APPLIED_SIGNATURE), arr(f8, 1), arr(f8, 1), arr(f8, 2),
+        arr(f8, 1), arr(f8, 1), arr(f8, 2), arr(f8, 2), arr(f8, 2), arr(f8, 2),
+        arr(types.boolean, 2),
+    )  # fmt: skip
+    return compiled(signature=signature, _nrt=False)(_run_law_samples)

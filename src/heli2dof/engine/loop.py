@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from heli2dof.controllers.compiled import CompiledLaw
 from heli2dof.controllers.interface import (
     ControllerContext,
     ControllerError,
@@ -28,7 +29,7 @@ from heli2dof.controllers.interface import (
 )
 from heli2dof.controllers.layout import MASS_HAT
 from heli2dof.controllers.pair import ControllerPair
-from heli2dof.engine.kernel import hold_sample, measure_into, run_samples
+from heli2dof.engine.kernel import hold_sample, law_loop, measure_into, run_samples
 from heli2dof.engine.result import SimulationResult
 from heli2dof.engine.simulate import allocate_outputs, kernel_inputs
 from heli2dof.params import V_PITCH_MAX, V_YAW_MAX
@@ -170,12 +171,55 @@ class BuiltinSample:
         return float(v[0]), float(v[1]), cp, cy
 
 
-def controller_sample(scenario: Scenario) -> BuiltinSample | PythonSample:
+class CompiledSample:
+    """One sample of a compiled law (:class:`~heli2dof.controllers.compiled.CompiledLaw`)
+    called from Python: its ``step``, the clipping, its ``applied``. Same call as
+    :class:`PythonSample`."""
+
+    def __init__(self, law: CompiledLaw, label: str) -> None:
+        self.law, self.label = law, label
+        self.signals_row = np.zeros(len(law.signal_names))
+        self.mass_hat = math.nan
+
+    def __call__(
+        self, t_s: float, y: np.ndarray, ref: np.ndarray, v_max: tuple[float, float]
+    ) -> tuple[float, float, bool, bool]:
+        """Clipped voltages (V) and whether each was clipped."""
+        law = self.law
+        yt = (float(y[0]), float(y[1]), float(y[2]), float(y[3]))
+        ref = np.ascontiguousarray(ref, dtype=np.float64)
+        vp, vy = law.step(t_s, yt, ref, law.params, law.state, self.signals_row)
+        vp, vy = checked_voltages(self.label, t_s, (vp, vy))
+        mp, my = v_max
+        cp, cy = abs(vp) > mp, abs(vy) > my
+        vp, vy = min(max(vp, -mp), mp), min(max(vy, -my), my)
+        law.applied(vp, vy, cp, cy, law.params, law.state)
+        return vp, vy, cp, cy
+
+
+def compiled_law_of(controller: Any, label: str) -> CompiledLaw | None:
+    """The :class:`CompiledLaw` of a controller object that has ``compiled_law()``, else None."""
+    if not callable(getattr(controller, "compiled_law", None)):
+        return None
+    try:
+        law = controller.compiled_law()
+    except Exception as exc:
+        raise ControllerError(
+            f"controller {label}: compiled_law() raised {type(exc).__name__}: {exc}"
+        ) from None
+    if not isinstance(law, CompiledLaw):
+        raise ControllerError(f"controller {label}: compiled_law() must return a CompiledLaw")
+    return law.checked(label)
+
+
+def controller_sample(scenario: Scenario) -> BuiltinSample | PythonSample | CompiledSample:
     """A fresh per-sample callable ``(t_s, y, ref, v_max) -> (v_p, v_y, clipped_p, clipped_y)``
     of ``scenario``'s controller, built-in or a class (what the real-time runner calls)."""
-    if scenario.controller.is_class:
-        return PythonSample(build_controller(scenario), controller_label(scenario))
-    return BuiltinSample(scenario)
+    if not scenario.controller.is_class:
+        return BuiltinSample(scenario)
+    controller, label = build_controller(scenario), controller_label(scenario)
+    law = compiled_law_of(controller, label)
+    return PythonSample(controller, label) if law is None else CompiledSample(law, label)
 
 
 class ClosedLoop:
@@ -217,9 +261,17 @@ class ClosedLoop:
         self.diverged_step = -1
         self.controller = None
         self._sample: PythonSample | None = None
+        self._law: CompiledLaw | None = None
         if scenario.controller.is_class:
+            label = controller_label(scenario)
             self.controller = build_controller(scenario)
-            self._sample = PythonSample(self.controller, controller_label(scenario))
+            self._law = compiled_law_of(self.controller, label)
+        if self._law is not None:
+            self.controller_state = self._law.state
+            n_signals = len(self._law.signal_names)
+            self._law_signals = np.zeros((scenario.n_samples, n_signals))
+        elif self.controller is not None:
+            self._sample = PythonSample(self.controller, label)
             self._vmax = voltage_limits(scenario, self.inputs.param_rows, self.inputs.param_start)
             self.inputs.refs.setflags(write=False)
             self._y = np.empty(4)
@@ -243,7 +295,9 @@ class ClosedLoop:
         k_end = n if k_end is None else min(int(k_end), n)
         if self.done or k_end <= self.k:
             return self.diverged_step >= 0
-        if self._sample is None:
+        if self._law is not None:
+            self._run_law(k_end)
+        elif self._sample is None:
             inp = self.inputs
             self.k, self.diverged_step = run_samples(
                 self.k, k_end, self.x, inp.substeps, inp.h, inp.param_rows, inp.param_start,
@@ -254,6 +308,20 @@ class ClosedLoop:
         else:
             self._run_python(k_end)
         return self.diverged_step >= 0
+
+    def _run_law(self, k_end: int) -> None:
+        inp, law, ts = self.inputs, self._law, self.scenario.sample_time_s
+        self.k, self.diverged_step, bad = law_loop()(
+            self.k, k_end, self.x, inp.substeps, inp.h, inp.param_rows, inp.param_start,
+            inp.dist_start, inp.dist_end, inp.dist_torque, inp.refs, ts, law.step, law.applied,
+            law.params, law.state, self._law_signals, inp.sensor_cfg, inp.sensor_state,
+            inp.noise, *self.outputs,
+        )  # fmt: skip
+        if bad >= 0:
+            raise ControllerError(
+                f"controller {controller_label(self.scenario)}: step at t = {bad * ts:.6g} s "
+                "returned non-finite voltages"
+            )
 
     def _run_python(self, k_end: int) -> None:
         inp, sample, y, vmax = self.inputs, self._sample, self._y, self._vmax
@@ -274,7 +342,11 @@ class ClosedLoop:
 
     def result(self) -> SimulationResult:
         """The record of the samples run so far."""
-        signals = {} if self._sample is None else self._sample.signals(self.k)
+        if self._law is not None:
+            table = self._law_signals[: self.k]
+            signals = {n: table[:, j] for j, n in enumerate(self._law.signal_names)}
+        else:
+            signals = {} if self._sample is None else self._sample.signals(self.k)
         return SimulationResult.from_kernel(
             self.scenario, self.inputs.refs, self.outputs, self.k, self.diverged_step, signals
         )

@@ -26,6 +26,10 @@ CSV_COLUMNS = (
 )
 """Columns of ``trajectory.csv``, one row per controller sample."""
 
+MASS_SIGNAL = "mass_hat_kg"
+"""A controller class's signal of this name fills the standard ``mass_hat_kg`` column
+(and :attr:`SimulationResult.mass_hat`) instead of an extra ``ctrl_`` column."""
+
 
 def _frozen(a: np.ndarray) -> np.ndarray:
     a = np.ascontiguousarray(a)
@@ -60,8 +64,9 @@ class SimulationResult:
     diverged_at_s : float or None
         When it did (end of the RK4 step that diverged, s).
     signals : dict of str to ndarray, shape (n,)
-        A controller class's ``signals()`` at each sample (empty for the built-in
-        laws); ``trajectory.csv`` holds them as columns ``ctrl_<name>``.
+        A controller class's signals at each sample (empty for the built-in laws);
+        ``trajectory.csv`` holds them as columns ``ctrl_<name>``. One named
+        :data:`MASS_SIGNAL` is :attr:`mass_hat` instead.
     """
 
     scenario: Scenario
@@ -88,7 +93,10 @@ class SimulationResult:
     ) -> SimulationResult:
         """Wrap the kernel's output arrays (the first ``n_rows`` samples)."""
         x, v, mass, clipped = (a[:n_rows] for a in outputs)
+        signals = dict(signals or {})
         mass_hat = mass[:, 0] if scenario.controller.pitch == "aibs" else np.full(n_rows, np.nan)
+        if MASS_SIGNAL in signals:  # a controller class's own estimate
+            mass_hat = signals.pop(MASS_SIGNAL)
         return cls(
             scenario=scenario,
             t=_frozen(np.arange(n_rows) * scenario.sample_time_s),
@@ -100,7 +108,7 @@ class SimulationResult:
             mass_true=_frozen(mass[:, 1]),
             diverged=diverged_step >= 0,
             diverged_at_s=diverged_step * scenario.step_s if diverged_step >= 0 else None,
-            signals={k: _frozen(v) for k, v in (signals or {}).items()},
+            signals={k: _frozen(v) for k, v in signals.items()},
         )
 
     @property
