@@ -30,7 +30,7 @@ def test_any_source_edit_moves_the_cache(tmp_path) -> None:
     before = cache_dir(tmp_path)
     assert before.startswith(str(copy / "__pycache__" / "numba-"))
     with open(copy / "controllers" / "step.py", "a") as fh:
-        fh.write("\n# an edit in a file that run_closed_loop calls into\n")
+        fh.write("\n# an edit in a file that run_samples calls into\n")
     after = cache_dir(tmp_path)
     assert after != before and after.startswith(str(copy / "__pycache__" / "numba-"))
     assert cache_dir(tmp_path) == after  # stable while nothing changes

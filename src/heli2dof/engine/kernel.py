@@ -95,7 +95,7 @@ def hold_voltages(
     """Advance the plant over RK4 steps ``i0 .. i1-1`` with the voltages (V) held.
 
     Each step uses the true parameters and disturbance torques at its index (see
-    :func:`run_closed_loop` for the arrays).
+    :func:`run_samples` for the arrays).
 
     Returns
     -------
@@ -241,43 +241,6 @@ def run_samples(
             return k + 1, i_end
     x[0], x[1], x[2], x[3] = xt
     return k1, -1
-
-
-@compiled
-def run_closed_loop(
-    x0: np.ndarray,
-    substeps: int,
-    h: float,
-    param_rows: np.ndarray,
-    param_start: np.ndarray,
-    dist_start: np.ndarray,
-    dist_end: np.ndarray,
-    dist_torque: np.ndarray,
-    refs: np.ndarray,
-    laws: np.ndarray,
-    cfg: np.ndarray,
-    gain: np.ndarray,
-    model: np.ndarray,
-    cstate: np.ndarray,
-    sensor_cfg: np.ndarray,
-    sensor_state: np.ndarray,
-    noise: np.ndarray,
-    out_x: np.ndarray,
-    out_v: np.ndarray,
-    out_mass: np.ndarray,
-    out_clipped: np.ndarray,
-) -> tuple[int, int]:
-    """A whole run from ``x0`` (not changed): :func:`run_samples` over every sample.
-
-    Returns ``(n_rows, diverged_step)``: samples written, and the RK4 step index
-    (counted from 1) after which the state diverged, or -1.
-    """
-    x = x0.copy()
-    return run_samples(
-        0, refs.shape[0], x, substeps, h, param_rows, param_start, dist_start, dist_end,
-        dist_torque, refs, laws, cfg, gain, model, cstate, sensor_cfg, sensor_state, noise,
-        out_x, out_v, out_mass, out_clipped,
-    )  # fmt: skip
 
 
 @compiled(inline="always")

@@ -44,7 +44,8 @@ def parameter_schedule(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
 
 
 class KernelInputs(NamedTuple):
-    """Arguments of :func:`heli2dof.engine.kernel.run_closed_loop` before the outputs."""
+    """Arguments of :func:`heli2dof.engine.kernel.run_samples` after ``k0, k1`` and before
+    the outputs (``x0`` is the state at sample 0, not changed by a run)."""
 
     x0: np.ndarray
     substeps: int
@@ -99,7 +100,7 @@ def kernel_inputs(scenario: Scenario) -> KernelInputs:
 
 
 def allocate_outputs(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Output arrays of :func:`~heli2dof.engine.kernel.run_closed_loop` for ``n`` samples."""
+    """Output arrays of :func:`~heli2dof.engine.kernel.run_samples` for ``n`` samples."""
     return np.empty((n, 4)), np.empty((n, 2)), np.empty((n, 2)), np.zeros((n, 2), dtype=np.bool_)
 
 

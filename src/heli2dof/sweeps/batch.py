@@ -2,7 +2,7 @@
 
 The scenarios' kernel inputs (:func:`heli2dof.engine.simulate.kernel_inputs`) are
 stacked into arrays padded to the longest run, and one compiled parallel loop
-calls the engine's own :func:`~heli2dof.engine.kernel.run_closed_loop` for each
+calls the engine's own :func:`~heli2dof.engine.kernel.run_samples` for each
 run on its slice of them. Padding never reaches the kernel's arithmetic: each
 run sees exactly its own samples, parameter segments and disturbances, so every
 result is bitwise identical to :func:`heli2dof.simulate` of the same scenario.
@@ -19,7 +19,7 @@ import numpy as np
 from numba import prange
 
 from heli2dof.controllers.interface import ControllerError
-from heli2dof.engine.kernel import run_closed_loop
+from heli2dof.engine.kernel import run_samples
 from heli2dof.engine.result import SimulationResult
 from heli2dof.engine.simulate import KernelInputs, allocate_outputs, kernel_inputs, simulate
 from heli2dof.jit import compiled_parallel
@@ -60,14 +60,17 @@ def run_batch(
     """Run ``B`` closed loops in parallel, each on the first rows of its padded inputs.
 
     Every argument after ``n_dist`` is that of
-    :func:`~heli2dof.engine.kernel.run_closed_loop` with a leading run axis of
+    :func:`~heli2dof.engine.kernel.run_samples` (from sample 0; ``x0`` is overwritten)
+    with a leading run axis of
     length ``B`` (arrays padded to the longest run). ``n_samples``, ``n_params``
     and ``n_dist`` (shape (B,)) give each run's true lengths; ``out_status``
     (shape (B, 2), int64) receives each run's ``(n_rows, diverged_step)``.
     """
     for b in prange(n_samples.size):
         n, s, d = n_samples[b], n_params[b], n_dist[b]
-        out_status[b, 0], out_status[b, 1] = run_closed_loop(
+        out_status[b, 0], out_status[b, 1] = run_samples(
+            0,
+            n,
             x0[b],
             substeps[b],
             h[b],

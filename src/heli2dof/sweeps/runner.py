@@ -82,7 +82,8 @@ def run_chunk(
     for r in results:
         failed = isinstance(r, Exception)
         metrics.append({} if failed else flatten_keys(r.metrics))
-        tables.append(None if failed else dict(zip(r.columns, r.table().T, strict=True)))
+        if trajectories:
+            tables.append(None if failed else dict(zip(r.columns, r.table().T, strict=True)))
         errors.append(str(r) if failed else None)
     return ChunkResult(
         runs=list(runs),
