@@ -30,6 +30,37 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = {"reference": {"pitch": {"shape": "square"}}}
 
 
+@njit(cache=True, inline="always")
+def hand_hold(th, dth, ps, dps, vp, vy, p, sub, h, ks):
+    """RK4 over one sample with the voltages held (inlined into the hand-written loops)."""
+    m, l, jp, jy, kpp, kpy, kyp, kyy, bp, by, g, vpm, vym = p
+    tp, ty = kpp * vp + kpy * vy, kyp * vp + kyy * vy
+    for _ in range(sub):
+        xs = (th, dth, ps, dps)
+        for stage in range(4):
+            if stage == 0:
+                a, b, d = xs[0], xs[1], xs[3]
+            else:
+                f = 0.5 * h if stage < 3 else h
+                a = xs[0] + f * ks[stage - 1, 0]
+                b = xs[1] + f * ks[stage - 1, 1]
+                d = xs[3] + f * ks[stage - 1, 3]
+            sn, cs = math.sin(a), math.cos(a)
+            ks[stage, 0] = b
+            ks[stage, 1] = (tp - bp * b - m * l * l * sn * cs * d * d - m * g * l * cs) / (
+                jp + m * l * l
+            )
+            ks[stage, 2] = d
+            ks[stage, 3] = (ty - by * d + 2 * m * l * l * sn * cs * b * d) / (
+                jy + m * l * l * cs * cs
+            )
+        th += h / 6 * (ks[0, 0] + 2 * ks[1, 0] + 2 * ks[2, 0] + ks[3, 0])
+        dth += h / 6 * (ks[0, 1] + 2 * ks[1, 1] + 2 * ks[2, 1] + ks[3, 1])
+        ps += h / 6 * (ks[0, 2] + 2 * ks[1, 2] + 2 * ks[2, 2] + ks[3, 2])
+        dps += h / 6 * (ks[0, 3] + 2 * ks[1, 3] + 2 * ks[2, 3] + ks[3, 3])
+    return th, dth, ps, dps
+
+
 @njit(cache=True)
 def hand_written(x0, p, kmat, n, sub, h, ts, refs, gains):
     """Adaptive pitch + LQR yaw, the whole loop in one function (benchmark baseline)."""
@@ -65,30 +96,7 @@ def hand_written(x0, p, kmat, n, sub, h, ts, refs, gains):
             zp -= ts * e1
             zy += ts * ps
         out[k] = th
-        tp, ty = kpp * vp + kpy * vy, kyp * vp + kyy * vy
-        for _ in range(sub):
-            xs = (th, dth, ps, dps)
-            for stage in range(4):
-                if stage == 0:
-                    a, b, d = xs[0], xs[1], xs[3]
-                else:
-                    f = 0.5 * h if stage < 3 else h
-                    a = xs[0] + f * ks[stage - 1, 0]
-                    b = xs[1] + f * ks[stage - 1, 1]
-                    d = xs[3] + f * ks[stage - 1, 3]
-                sn, cs = math.sin(a), math.cos(a)
-                ks[stage, 0] = b
-                ks[stage, 1] = (tp - bp * b - m * l * l * sn * cs * d * d - m * g * l * cs) / (
-                    jp + m * l * l
-                )
-                ks[stage, 2] = d
-                ks[stage, 3] = (ty - by * d + 2 * m * l * l * sn * cs * b * d) / (
-                    jy + m * l * l * cs * cs
-                )
-            th += h / 6 * (ks[0, 0] + 2 * ks[1, 0] + 2 * ks[2, 0] + ks[3, 0])
-            dth += h / 6 * (ks[0, 1] + 2 * ks[1, 1] + 2 * ks[2, 1] + ks[3, 1])
-            ps += h / 6 * (ks[0, 2] + 2 * ks[1, 2] + 2 * ks[2, 2] + ks[3, 2])
-            dps += h / 6 * (ks[0, 3] + 2 * ks[1, 3] + 2 * ks[2, 3] + ks[3, 3])
+        th, dth, ps, dps = hand_hold(th, dth, ps, dps, vp, vy, p, sub, h, ks)
     return out
 
 
@@ -189,7 +197,10 @@ def main() -> None:
     ]
     text = "\n".join(lines)
     print(text)
-    (ROOT / "docs" / "performance.md").write_text(text)
+    path = ROOT / "docs" / "performance.md"
+    # keep the sections other benchmarks write after theirs (bench_controllers.py)
+    rest = path.read_text(encoding="utf-8").partition("<!-- bench_controllers.py -->")
+    path.write_text(text + ("\n" + rest[1] + rest[2] if rest[1] else ""))
 
 
 if __name__ == "__main__":

@@ -198,3 +198,29 @@ def test_compiled_user_law_steps_in_pieces_bitwise() -> None:
     for k_end in (1, 400, 401, None):
         loop.run(k_end)
     assert np.array_equal(whole.x, loop.result().x)
+
+
+def doc_blocks(language: str) -> list[str]:
+    """The ``language`` code blocks of docs/controllers.md, in order."""
+    text = (Path(__file__).parents[1] / "docs" / "controllers.md").read_text(encoding="utf-8")
+    return [b.split("\n", 1)[1] for b in text.split("```")[1::2] if b.startswith(language + "\n")]
+
+
+def test_the_worked_example_of_the_docs_runs(tmp_path: Path) -> None:
+    """docs/controllers.md's sliding-mode class and scenario, and its compiled PD law."""
+    python = doc_blocks("python")
+    sliding = next(b for b in python if "class SlidingMode" in b)
+    compiled = next(b for b in python if "class CompiledPD" in b)
+    scenario = next(b for b in doc_blocks("toml") if 'class = "sliding.py' in b)
+    (tmp_path / "sliding.py").write_text(sliding, encoding="utf-8")
+    (tmp_path / "pd.py").write_text(compiled, encoding="utf-8")
+    (tmp_path / "sliding.toml").write_text(scenario, encoding="utf-8")
+    result = simulate(load_scenario(tmp_path / "sliding.toml"))
+    error = np.degrees(result.references[:, 0, 0] - result.x[:, 0])
+    settled = result.t >= 2.0  # after the climb from the initial -40 deg
+    assert not result.diverged and np.abs(error[settled]).max() < 1.0
+    assert set(result.signals) == {"s"} and result.signals["s"].shape == result.t.shape
+    pd = scenario.replace("sliding.py:SlidingMode", "pd.py:CompiledPD").replace("k = 1.0", "")
+    (tmp_path / "pd.toml").write_text(pd, encoding="utf-8")
+    result = simulate(load_scenario(tmp_path / "pd.toml"))
+    assert not result.diverged and set(result.signals) == {"integral"}

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from heli2dof.references import prefilter, reference_samples, reference_signal
 from heli2dof.scenario import ReferenceSpec
@@ -60,3 +62,20 @@ def test_prefilter_off_by_default_and_on_request() -> None:
     )
     assert np.max(np.abs(np.diff(smooth[:, 0]))) < 0.5 * np.max(np.abs(np.diff(raw[:, 0])))
     assert np.any(smooth[:, 1] != 0.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    period=st.floats(0.01, 100.0),
+    ts=st.sampled_from([0.001, 0.002, 0.01, 0.05, 0.0123]),
+    offset=st.integers(0, 10**6),
+)
+def test_square_phase_is_the_exact_remainder(period: float, ts: float, offset: int) -> None:
+    """The fast phase test of the square wave decides as ``np.mod(t, P) < P / 2`` does,
+    on sample times and exactly at the edges (multiples of half the period)."""
+    k = np.arange(offset, offset + 2000)
+    t = np.concatenate([k * ts, np.arange(2000) * (period / 2), np.arange(2000) * period])
+    spec = ReferenceSpec(shape="square", amplitude_deg=1.0, period_s=period)
+    expected = np.where(np.mod(t, period) < period / 2, 1.0, -1.0)
+    got = np.sign(reference_signal(spec, t)[:, 0])
+    assert np.array_equal(got, expected)

@@ -30,6 +30,27 @@ from heli2dof.scenario import REFERENCE_SHAPES, ReferenceSpec
 CONSTANT, SQUARE, SINE, SAWTOOTH = (REFERENCE_SHAPES.index(s) for s in REFERENCE_SHAPES)
 
 
+_EDGE = 1e-6
+"""Within this fraction of a period of an edge, :func:`_first_half` uses the exact remainder."""
+
+
+@compiled(inline="always")
+def _first_half(t: float, period: float) -> bool:
+    """``(t mod period) < period / 2`` for ``t >= 0``, exactly.
+
+    The phase ``t / period - floor(t / period)`` decides away from the edges (its
+    rounding error is far below :data:`_EDGE`); near an edge the exact floating-point
+    remainder does, which costs a library ``fmod`` call per sample.
+    """
+    q = t / period
+    f = q - math.floor(q)
+    if _EDGE < f < 0.5 - _EDGE:
+        return True
+    if 0.5 + _EDGE < f < 1.0 - _EDGE:
+        return False
+    return t % period < period / 2
+
+
 @compiled
 def _evaluate(
     t: np.ndarray, shape: int, a: float, o: float, period: float, out: np.ndarray
@@ -40,11 +61,12 @@ def _evaluate(
         tk = t[k]
         r, dr, ddr = o, 0.0, 0.0
         if shape == SQUARE:
-            r = o + a if np.mod(tk, period) < period / 2 else o - a
+            r = o + a if _first_half(tk, period) else o - a
         elif shape == SINE:
-            r = o + a * math.sin(w * tk)
+            sin_wt = math.sin(w * tk)
+            r = o + a * sin_wt
             dr = a * w * math.cos(w * tk)
-            ddr = -a * w * w * math.sin(w * tk)
+            ddr = -a * w * w * sin_wt
         elif shape == SAWTOOTH:
             phase = tk / period
             r = o + a * (2.0 * (phase - math.floor(phase)) - 1.0)
