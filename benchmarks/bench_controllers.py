@@ -5,6 +5,8 @@
    AIBS pitch + LQR yaw (baseline :func:`bench_core.hand_written`), and a compiled
    user law (LQR+I on both axes, :class:`CompiledLqr` below, run as
    ``[controller] class``) against :func:`hand_lqr`.
+   Measured with the default allocator and after
+   :func:`heli2dof.memory.retain_freed_memory` (as the ``heli2dof`` command runs).
 2. A plain-Python controller's cost per sample above its own ``step``: a run with a
    Python open-loop class, minus the same run with the built-in open loop, minus
    ``n`` calls of the class's ``step`` alone.
@@ -38,6 +40,7 @@ from numba import njit
 import heli2dof
 from heli2dof.controllers.compiled import CompiledLaw, law_applied, law_step
 from heli2dof.controllers.lqr import design_gain
+from heli2dof.memory import retain_freed_memory
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_core import baseline_args, hand_hold, hand_written  # noqa: E402
@@ -57,19 +60,13 @@ def lqr_step(t_s, y, ref, params, state, signals):
     """LQR+I with the pitch gravity feed-forward (the built-in law, written by a user)."""
     ep, ey = y[0] - ref[0, 0], y[2] - ref[1, 0]
     state[E_P], state[E_Y] = ep, ey
-    v = np.empty(2)
-    for row in range(2):
-        k = GAIN + 6 * row
-        v[row] = -(
-            params[k] * ep
-            + params[k + 1] * ey
-            + params[k + 2] * y[1]
-            + params[k + 3] * y[3]
-            + params[k + 4] * state[ZP]
-            + params[k + 5] * state[ZY]
-        )
+    xi = (ep, ey, y[1], y[3], state[ZP], state[ZY])
+    vp = vy = 0.0
+    for j in range(6):
+        vp -= params[GAIN + j] * xi[j]
+        vy -= params[GAIN + 6 + j] * xi[j]
     ff = params[M_MODEL] * params[G] * params[L] * np.cos(ref[0, 0]) / params[KPP]
-    return v[0] + ff, v[1]
+    return vp + ff, vy
 
 
 @law_applied
@@ -247,6 +244,8 @@ def sweep_per_run() -> dict[str, float]:
 
 
 def main() -> None:
+    default = loop_ratios(0.001, 15)  # before retain_freed_memory: what a Python program gets
+    retain_freed_memory()  # as the heli2dof command does
     fast = loop_ratios(0.001, 15)
     slow = loop_ratios(0.05, 30)
     over = python_overhead(10)
@@ -276,6 +275,14 @@ def main() -> None:
         f"{slow['hand_lqr'] * ms:.2f} ms | |",
         f"| ratio | **{fast['user'] / fast['hand_lqr']:.2f}** | "
         f"**{slow['user'] / slow['hand_lqr']:.2f}** | <= 1.3 / <= 1.15 |",
+        "",
+        "Measured after `heli2dof.memory.retain_freed_memory()`, as the `heli2dof` command",
+        "runs. Without it (a Python program's default glibc malloc), each run's ~9 MB of",
+        "arrays are fresh pages faulted in by the kernel; at Ts = 1 ms in the same run:",
+        f"built-in {default['builtin'] * ms:.2f} ms vs hand-written {default['hand'] * ms:.2f} ms"
+        f" (**{default['builtin'] / default['hand']:.2f}**), compiled user law "
+        f"{default['user'] * ms:.2f} ms vs {default['hand_lqr'] * ms:.2f} ms "
+        f"(**{default['user'] / default['hand_lqr']:.2f}**).",
         "",
         f"The compiled user law matches the built-in LQR+I to {fast['agree_builtin_user']:.1e} rad"
         f" and its hand-written loop to {fast['agree_lqr']:.1e} rad (pitch) at Ts = 1 ms.",

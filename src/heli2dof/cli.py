@@ -122,8 +122,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit code."""
+    from heli2dof.memory import retain_freed_memory
     from heli2dof.outputs import OutputError
 
+    retain_freed_memory()  # run after run reuses freed arrays (see heli2dof.memory)
     try:
         args = build_parser().parse_args(argv)
         return args.handler(args)
