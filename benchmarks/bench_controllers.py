@@ -46,7 +46,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_core import baseline_args, hand_hold, hand_written  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-MARKER = "<!-- bench_controllers.py -->"
+START, END = "<!-- controllers:start -->", "<!-- controllers:end -->"
 SQUARE = {"reference": {"pitch": {"shape": "square"}}}
 Q = (200.0, 150.0, 100.0, 200.0, 50.0, 50.0)
 
@@ -252,7 +252,7 @@ def main() -> None:
     sweep = sweep_per_run()
     ms = 1e3
     lines = [
-        MARKER,
+        START,
         "## The controller seam (issue 9)",
         "",
         "Measured by `python benchmarks/bench_controllers.py` in one run on this machine (2",
@@ -300,12 +300,17 @@ def main() -> None:
         f"{sweep['floor'] * ms:.2f} ms | |",
         "",
     ]
+    lines.append(END)
     text = "\n".join(lines)
     print(text)
     path = ROOT / "docs" / "performance.md"
     old = path.read_text(encoding="utf-8")
-    head = old.split(MARKER)[0].rstrip("\n")
-    path.write_text(head + "\n\n" + text, encoding="utf-8")
+    if START in old:  # replace this benchmark's section, keep the others
+        before, _, rest = old.partition(START)
+        new = before + text + rest.partition(END)[2]
+    else:
+        new = old.rstrip("\n") + "\n\n" + text + "\n"
+    path.write_text(new, encoding="utf-8")
 
 
 if __name__ == "__main__":

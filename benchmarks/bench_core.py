@@ -198,9 +198,9 @@ def main() -> None:
     text = "\n".join(lines)
     print(text)
     path = ROOT / "docs" / "performance.md"
-    # keep the sections other benchmarks write after theirs (bench_controllers.py)
-    rest = path.read_text(encoding="utf-8").partition("<!-- bench_controllers.py -->")
-    path.write_text(text + ("\n" + rest[1] + rest[2] if rest[1] else ""))
+    # keep the sections other benchmarks write after this one (each between <!-- markers)
+    rest = path.read_text(encoding="utf-8").partition("\n<!-- ")
+    path.write_text(text + (rest[1] + rest[2] if rest[1] else ""))
 
 
 if __name__ == "__main__":

@@ -9,12 +9,20 @@ shape          r                                 r'                r''
 ``square``     o + A if (t mod P) < P/2 else o-A  0                 0
 ``sine``       o + A sin(2 pi t / P)             A w cos(w t)      -A w^2 sin
 ``sawtooth``   o + A (2 frac(t/P) - 1)           2A/P              0
+``multisine``  o + A c sum_k sin(k w t + phi_k)  analytic          analytic
 =============  ================================  ================  ===========
 
 (``w = 2 pi / P``.) The square and sawtooth derivatives ignore the jumps, as a
-sampled controller does. An optional prefilter (critically damped, second order,
-natural frequency ``prefilter_rad_s``) smooths any shape; it is discretised by
-backward Euler at the controller's sample time and starts at rest at ``r(0)``.
+sampled controller does. The multisine sums the harmonics ``k = 1 .. H``
+(``harmonics``) of ``1/P`` with equal amplitudes and Schroeder's phases
+``phi_k = -pi k (k - 1) / H``, which keep the crest factor low; ``c`` scales its
+peak over a period to ``A`` (found on a grid of 64 points per period of the highest
+harmonic, so the true peak exceeds ``A`` by at most 0.2 %). It excites every
+harmonic by the same amount, which is what system identification wants.
+
+An optional prefilter (critically damped, second order, natural frequency
+``prefilter_rad_s``) smooths any shape; it is discretised by backward Euler at the
+controller's sample time and starts at rest at ``r(0)``.
 """
 
 from __future__ import annotations
@@ -27,7 +35,10 @@ from heli2dof.filters import second_order_step
 from heli2dof.jit import compiled
 from heli2dof.scenario import REFERENCE_SHAPES, ReferenceSpec
 
-CONSTANT, SQUARE, SINE, SAWTOOTH = (REFERENCE_SHAPES.index(s) for s in REFERENCE_SHAPES)
+CONSTANT, SQUARE, SINE, SAWTOOTH = (
+    REFERENCE_SHAPES.index(s) for s in ("constant", "square", "sine", "sawtooth")
+)
+MULTISINE = REFERENCE_SHAPES.index("multisine")
 
 
 _EDGE = 1e-6
@@ -86,6 +97,24 @@ def _prefilter(r: np.ndarray, omega: float, ts: float, out: np.ndarray) -> None:
         out[k, 0], out[k, 1], out[k, 2] = y, v, w * w * (rk - y) - 2.0 * w * v
 
 
+MULTISINE_GRID = 64
+"""Grid points per period of the highest harmonic on which the multisine's peak is found."""
+
+
+def _multisine(amplitude: float, period: float, harmonics: int, t: np.ndarray) -> np.ndarray:
+    """``(r, r', r'')`` of the zero-offset multisine of peak ``amplitude`` (rad) at ``t`` (s)."""
+    k = np.arange(1, harmonics + 1)
+    phase = -np.pi * k * (k - 1) / harmonics
+    w = 2.0 * np.pi * k / period
+    grid = np.linspace(0.0, period, MULTISINE_GRID * harmonics, endpoint=False)
+    peak = np.abs(np.sin(np.outer(grid, w) + phase).sum(axis=1)).max()
+    arg = np.outer(t, w) + phase
+    c = amplitude / peak
+    return np.column_stack(
+        [c * np.sin(arg).sum(axis=1), c * np.cos(arg) @ w, -c * np.sin(arg) @ (w * w)]
+    )
+
+
 def _shape_code(spec: ReferenceSpec) -> int:
     if spec.shape not in REFERENCE_SHAPES:
         raise ValueError(f"unknown reference shape {spec.shape!r}")
@@ -114,7 +143,12 @@ def reference_signal(
     t = np.ascontiguousarray(t, dtype=float).reshape(-1)
     out = np.empty((t.size, 3)) if out is None else out
     a, o = math.radians(spec.amplitude_deg), math.radians(spec.offset_deg)
-    _evaluate(t, _shape_code(spec), a, o, float(spec.period_s), out)
+    shape = _shape_code(spec)
+    if shape == MULTISINE:
+        out[:, :] = _multisine(a, spec.period_s, spec.harmonics, t)
+        out[:, 0] += o
+    else:
+        _evaluate(t, shape, a, o, float(spec.period_s), out)
     return out
 
 
