@@ -54,7 +54,7 @@ def actuator_arrays(spec: ActuatorSpec, n_samples: int) -> tuple[np.ndarray, np.
     return state, noise
 
 
-@compiled
+@compiled(inline="always")
 def amplifier_output(
     state: np.ndarray,
     k: int,
@@ -77,15 +77,19 @@ def amplifier_output(
     return a_p, a_y
 
 
-@compiled
-def motor_voltages(state: np.ndarray, a_p: float, a_y: float, h: float) -> tuple[float, float]:
-    """Mean motor voltages (V) over an RK4 step of ``h`` s under ``a``; the lag advances."""
-    tau = state[TAU]
+@compiled(inline="always")
+def motor_step(
+    tau: float, u_p: float, u_y: float, a_p: float, a_y: float, h: float
+) -> tuple[float, float, float, float]:
+    """One RK4 step of ``h`` s of the lag under ``a``: the step's mean motor voltages (V)
+    and the motor voltages at its end, ``(mean_p, mean_y, u_p, u_y)``; ``tau <= 0``: no lag."""
     if tau <= 0.0:
-        return a_p, a_y
+        return a_p, a_y, a_p, a_y
     decay = math.exp(-h / tau)
     mean = tau / h * (1.0 - decay)
-    u_p, u_y = state[U_PITCH], state[U_YAW]
-    state[U_PITCH] = a_p + (u_p - a_p) * decay
-    state[U_YAW] = a_y + (u_y - a_y) * decay
-    return a_p + (u_p - a_p) * mean, a_y + (u_y - a_y) * mean
+    return (
+        a_p + (u_p - a_p) * mean,
+        a_y + (u_y - a_y) * mean,
+        a_p + (u_p - a_p) * decay,
+        a_y + (u_y - a_y) * decay,
+    )

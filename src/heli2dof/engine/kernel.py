@@ -14,11 +14,14 @@ A non-finite state or a rate above :data:`MAX_RATE_RAD_S` stops the run.
 
 from __future__ import annotations
 
+import functools
 import math
+from typing import Any
 
 import numpy as np
+from numba import types
 
-from heli2dof.actuator import N_HEADER, amplifier_output, motor_voltages
+from heli2dof.actuator import TAU, U_PITCH, U_YAW, amplifier_output, motor_step
 from heli2dof.controllers.layout import MASS_HAT
 from heli2dof.controllers.step import control_step
 from heli2dof.jit import compiled
@@ -30,7 +33,7 @@ MAX_RATE_RAD_S = 1000.0
 """A rate above this (rad/s) counts as divergence."""
 
 
-@compiled
+@compiled(inline="always")
 def _shifted(
     x: tuple[float, float, float, float], k: tuple[float, float, float, float], f: float
 ) -> tuple[float, float, float, float]:
@@ -38,7 +41,7 @@ def _shifted(
     return x[0] + f * k[0], x[1] + f * k[1], x[2] + f * k[2], x[3] + f * k[3]
 
 
-@compiled
+@compiled(inline="always")
 def rk4_step(
     x: tuple[float, float, float, float], tau: tuple[float, float], p: np.ndarray, h: float
 ) -> tuple[float, float, float, float]:
@@ -56,7 +59,7 @@ def rk4_step(
     return _shifted(x, slope, h / 6.0)
 
 
-@compiled
+@compiled(inline="always")
 def external_torque(
     i: int, starts: np.ndarray, ends: np.ndarray, torques: np.ndarray
 ) -> tuple[float, float]:
@@ -69,7 +72,7 @@ def external_torque(
     return tp, ty
 
 
-@compiled
+@compiled(inline="always")
 def is_diverged(x: tuple[float, float, float, float]) -> bool:
     """True for a non-finite state or a rate above :data:`MAX_RATE_RAD_S`."""
     for v in x:
@@ -78,7 +81,7 @@ def is_diverged(x: tuple[float, float, float, float]) -> bool:
     return abs(x[1]) > MAX_RATE_RAD_S or abs(x[3]) > MAX_RATE_RAD_S
 
 
-@compiled
+@compiled(inline="always")
 def hold_actuated(
     x: tuple[float, float, float, float],
     i0: int,
@@ -91,35 +94,38 @@ def hold_actuated(
     dist_start: np.ndarray,
     dist_end: np.ndarray,
     dist_torque: np.ndarray,
-    actuator: np.ndarray,
-) -> tuple[tuple[float, float, float, float], int, bool]:
+    tau: float,
+    u_pitch: float,
+    u_yaw: float,
+) -> tuple[tuple[float, float, float, float], int, bool, float, float]:
     """Advance the plant over RK4 steps ``i0 .. i1-1`` with the amplifier's voltages (V) held.
 
     Each step uses the true parameters and disturbance torques at its index (see
-    :func:`run_closed_loop` for the arrays) and the motors' mean voltages over it
-    (:func:`heli2dof.actuator.motor_voltages`; ``actuator``'s lag state advances).
+    :func:`run_samples` for the arrays) and the motors' mean voltages over it under a
+    first-order lag of time constant ``tau`` (s; 0: none) from the motor voltages
+    ``u_pitch``, ``u_yaw`` (:func:`heli2dof.actuator.motor_step`).
 
     Returns
     -------
-    (x, steps, diverged)
+    (x, steps, diverged, u_pitch, u_yaw)
         The state, the index after the last step taken (``i1``, or the step after
-        which the state diverged) and whether it diverged.
+        which the state diverged), whether it diverged, and the motor voltages then.
     """
     seg = 0
     for i in range(i0, i1):
         while seg + 1 < param_start.size and param_start[seg + 1] <= i:
             seg += 1
         p = param_rows[seg]
-        m_p, m_y = motor_voltages(actuator, v_pitch, v_yaw, h)
+        m_p, m_y, u_pitch, u_yaw = motor_step(tau, u_pitch, u_yaw, v_pitch, v_yaw, h)
         tp, ty = input_torques(m_p, m_y, p)
         dp, dy = external_torque(i, dist_start, dist_end, dist_torque)
         x = rk4_step(x, (tp + dp, ty + dy), p, h)
         if is_diverged(x):
-            return x, i + 1, True
-    return x, i1, False
+            return x, i + 1, True, u_pitch, u_yaw
+    return x, i1, False, u_pitch, u_yaw
 
 
-@compiled
+@compiled(inline="always")
 def hold_voltages(
     x: tuple[float, float, float, float],
     i0: int,
@@ -133,18 +139,72 @@ def hold_voltages(
     dist_end: np.ndarray,
     dist_torque: np.ndarray,
 ) -> tuple[tuple[float, float, float, float], int, bool]:
-    """:func:`hold_actuated` with no actuator: the motors take the voltages as they are.
+    """:func:`hold_actuated` without a motor lag: ``(x, steps, diverged)``.
 
-    What the virtual helicopter and the learning environments step (they do not model
+    What the virtual helicopter and the vector environments step (they do not model
     ``[actuator]``).
     """
-    return hold_actuated(
+    x, steps, diverged, _, _ = hold_actuated(
         x, i0, i1, v_pitch, v_yaw, h, param_rows, param_start, dist_start, dist_end,
-        dist_torque, np.zeros(N_HEADER),
+        dist_torque, 0.0, 0.0, 0.0,
     )  # fmt: skip
+    return x, steps, diverged
 
 
-@compiled
+@compiled(inline="always")
+def segment(param_start: np.ndarray, seg: int, i: int) -> int:
+    """The parameter segment in force at RK4 step ``i``, searching on from ``seg``."""
+    while seg + 1 < param_start.size and param_start[seg + 1] <= i:
+        seg += 1
+    return seg
+
+
+@compiled(inline="always")
+def record_and_hold(
+    k: int,
+    x: tuple[float, float, float, float],
+    vp: float,
+    vy: float,
+    cp: bool,
+    cy: bool,
+    mass_true: float,
+    substeps: int,
+    h: float,
+    param_rows: np.ndarray,
+    param_start: np.ndarray,
+    dist_start: np.ndarray,
+    dist_end: np.ndarray,
+    dist_torque: np.ndarray,
+    out_x: np.ndarray,
+    out_v: np.ndarray,
+    out_mass: np.ndarray,
+    out_clipped: np.ndarray,
+    v_max_pitch: float,
+    v_max_yaw: float,
+    actuator: np.ndarray,
+    actuator_noise: np.ndarray,
+) -> tuple[tuple[float, float, float, float], int, bool]:
+    """Write row ``k`` (state, commanded voltages, true mass, clipping), then hold the
+    actuator's output for the sample (:mod:`heli2dof.actuator`; ``actuator`` advances).
+
+    Returns :func:`hold_actuated`'s ``(x, steps, diverged)`` for the sample.
+    """
+    out_x[k, 0], out_x[k, 1], out_x[k, 2], out_x[k, 3] = x
+    out_v[k, 0], out_v[k, 1] = vp, vy
+    out_mass[k, 1] = mass_true
+    out_clipped[k, 0], out_clipped[k, 1] = cp, cy
+    i0 = k * substeps
+    ap, ay = amplifier_output(actuator, k, vp, vy, actuator_noise, v_max_pitch, v_max_yaw)
+    x, steps, diverged, u_p, u_y = hold_actuated(
+        x, i0, i0 + substeps, ap, ay, h, param_rows, param_start, dist_start, dist_end,
+        dist_torque, actuator[TAU], actuator[U_PITCH], actuator[U_YAW],
+    )  # fmt: skip
+    if actuator[TAU] > 0.0:
+        actuator[U_PITCH], actuator[U_YAW] = u_p, u_y
+    return x, steps, diverged
+
+
+@compiled(_nrt=False)
 def run_samples(
     k0: int,
     k1: int,
@@ -213,22 +273,17 @@ def run_samples(
     seg = 0
     for k in range(k0, k1):
         i0 = k * substeps
-        while seg + 1 < param_start.size and param_start[seg + 1] <= i0:
-            seg += 1
+        seg = segment(param_start, seg, i0)
         p = param_rows[seg]
         xm = measure(sensor_cfg, sensor_state, xt, noise[k, 0], noise[k, 1], k == 0)
         out_mass[k, 0] = cstate[MASS_HAT]
         vp, vy, cp, cy = control_step(
             laws, cfg, gain, model, cstate, xm, refs[k], p[V_PITCH_MAX], p[V_YAW_MAX]
         )
-        out_x[k, 0], out_x[k, 1], out_x[k, 2], out_x[k, 3] = xt
-        out_v[k, 0], out_v[k, 1] = vp, vy
-        out_mass[k, 1] = p[MASS]
-        out_clipped[k, 0], out_clipped[k, 1] = cp, cy
-        ap, ay = amplifier_output(actuator, k, vp, vy, actuator_noise, p[V_PITCH_MAX], p[V_YAW_MAX])
-        xt, i_end, diverged = hold_actuated(
-            xt, i0, i0 + substeps, ap, ay, h,
-            param_rows, param_start, dist_start, dist_end, dist_torque, actuator,
+        xt, i_end, diverged = record_and_hold(
+            k, xt, vp, vy, cp, cy, p[MASS], substeps, h, param_rows, param_start,
+            dist_start, dist_end, dist_torque, out_x, out_v, out_mass, out_clipped,
+            p[V_PITCH_MAX], p[V_YAW_MAX], actuator, actuator_noise,
         )  # fmt: skip
         if diverged:
             x[0], x[1], x[2], x[3] = xt
@@ -237,46 +292,7 @@ def run_samples(
     return k1, -1
 
 
-@compiled
-def run_closed_loop(
-    x0: np.ndarray,
-    substeps: int,
-    h: float,
-    param_rows: np.ndarray,
-    param_start: np.ndarray,
-    dist_start: np.ndarray,
-    dist_end: np.ndarray,
-    dist_torque: np.ndarray,
-    refs: np.ndarray,
-    laws: np.ndarray,
-    cfg: np.ndarray,
-    gain: np.ndarray,
-    model: np.ndarray,
-    cstate: np.ndarray,
-    sensor_cfg: np.ndarray,
-    sensor_state: np.ndarray,
-    noise: np.ndarray,
-    actuator: np.ndarray,
-    actuator_noise: np.ndarray,
-    out_x: np.ndarray,
-    out_v: np.ndarray,
-    out_mass: np.ndarray,
-    out_clipped: np.ndarray,
-) -> tuple[int, int]:
-    """A whole run from ``x0`` (not changed): :func:`run_samples` over every sample.
-
-    Returns ``(n_rows, diverged_step)``: samples written, and the RK4 step index
-    (counted from 1) after which the state diverged, or -1.
-    """
-    x = x0.copy()
-    return run_samples(
-        0, refs.shape[0], x, substeps, h, param_rows, param_start, dist_start, dist_end,
-        dist_torque, refs, laws, cfg, gain, model, cstate, sensor_cfg, sensor_state, noise,
-        actuator, actuator_noise, out_x, out_v, out_mass, out_clipped,
-    )  # fmt: skip
-
-
-@compiled
+@compiled(inline="always")
 def measure_into(
     k: int,
     x: np.ndarray,
@@ -290,8 +306,8 @@ def measure_into(
     y[0], y[1], y[2], y[3] = measure(sensor_cfg, sensor_state, xt, noise[k, 0], noise[k, 1], k == 0)
 
 
-@compiled
-def hold_sample_actuated(
+@compiled(_nrt=False)
+def hold_sample(
     k: int,
     x: np.ndarray,
     vp: float,
@@ -324,20 +340,13 @@ def hold_sample_actuated(
     at ``t_{k+1}`` in ``x`` and, when there is a next sample, its measurement in ``y``.
     Returns the RK4 step index (counted from 1) after which the state diverged, or -1.
     """
-    i0 = k * substeps
-    seg = 0
-    while seg + 1 < param_start.size and param_start[seg + 1] <= i0:
-        seg += 1
-    xt = (x[0], x[1], x[2], x[3])
-    out_x[k, 0], out_x[k, 1], out_x[k, 2], out_x[k, 3] = xt
-    out_v[k, 0], out_v[k, 1] = vp, vy
-    out_mass[k, 0], out_mass[k, 1] = mass_hat, param_rows[seg, MASS]
-    out_clipped[k, 0], out_clipped[k, 1] = cp, cy
+    seg = segment(param_start, 0, k * substeps)
     p = param_rows[seg]
-    ap, ay = amplifier_output(actuator, k, vp, vy, actuator_noise, p[V_PITCH_MAX], p[V_YAW_MAX])
-    xt, i_end, diverged = hold_actuated(
-        xt, i0, i0 + substeps, ap, ay, h, param_rows, param_start, dist_start, dist_end,
-        dist_torque, actuator,
+    out_mass[k, 0] = mass_hat
+    xt, i_end, diverged = record_and_hold(
+        k, (x[0], x[1], x[2], x[3]), vp, vy, cp, cy, p[MASS], substeps, h, param_rows,
+        param_start, dist_start, dist_end, dist_torque, out_x, out_v, out_mass, out_clipped,
+        p[V_PITCH_MAX], p[V_YAW_MAX], actuator, actuator_noise,
     )  # fmt: skip
     x[0], x[1], x[2], x[3] = xt
     if diverged:
@@ -347,15 +356,10 @@ def hold_sample_actuated(
     return -1
 
 
-@compiled
-def hold_sample(
-    k: int,
+def _run_law_samples(
+    k0: int,
+    k1: int,
     x: np.ndarray,
-    vp: float,
-    vy: float,
-    cp: bool,
-    cy: bool,
-    mass_hat: float,
     substeps: int,
     h: float,
     param_rows: np.ndarray,
@@ -363,18 +367,76 @@ def hold_sample(
     dist_start: np.ndarray,
     dist_end: np.ndarray,
     dist_torque: np.ndarray,
+    refs: np.ndarray,
+    ts: float,
+    step: Any,
+    applied: Any,
+    params: np.ndarray,
+    state: np.ndarray,
+    signals: np.ndarray,
     sensor_cfg: np.ndarray,
     sensor_state: np.ndarray,
     noise: np.ndarray,
-    y: np.ndarray,
+    actuator: np.ndarray,
+    actuator_noise: np.ndarray,
     out_x: np.ndarray,
     out_v: np.ndarray,
     out_mass: np.ndarray,
     out_clipped: np.ndarray,
-) -> int:
-    """:func:`hold_sample_actuated` with no actuator (what the learning environments step)."""
-    return hold_sample_actuated(
-        k, x, vp, vy, cp, cy, mass_hat, substeps, h, param_rows, param_start, dist_start,
-        dist_end, dist_torque, sensor_cfg, sensor_state, noise, np.zeros(N_HEADER),
-        np.zeros((1, 2)), y, out_x, out_v, out_mass, out_clipped,
+) -> tuple[int, int, int]:
+    """:func:`run_samples` with a compiled law (:mod:`heli2dof.controllers.compiled`).
+
+    ``step`` and ``applied`` are the law's first-class functions, ``params`` and
+    ``state`` its arrays (``state`` is updated), ``signals`` (shape (N, S)) gets row
+    ``k`` filled by ``step`` at sample ``k``, and ``ts`` is the sample time (s). The
+    voltages are clipped here to the limits of the true parameters, as for the
+    built-in laws. Returns ``(k_end, diverged_step, bad_sample)``: as
+    :func:`run_samples`, plus the sample at which ``step`` returned a non-finite
+    voltage (the loop stops before holding it), or -1.
+    """
+    xt = (x[0], x[1], x[2], x[3])
+    seg = 0
+    for k in range(k0, k1):
+        i0 = k * substeps
+        seg = segment(param_start, seg, i0)
+        p = param_rows[seg]
+        xm = measure(sensor_cfg, sensor_state, xt, noise[k, 0], noise[k, 1], k == 0)
+        vp, vy = step(k * ts, xm, refs[k], params, state, signals[k])
+        if not (math.isfinite(vp) and math.isfinite(vy)):
+            x[0], x[1], x[2], x[3] = xt
+            return k, -1, k
+        mp, my = p[V_PITCH_MAX], p[V_YAW_MAX]
+        cp, cy = abs(vp) > mp, abs(vy) > my
+        vp, vy = min(max(vp, -mp), mp), min(max(vy, -my), my)
+        applied(vp, vy, cp, cy, params, state)
+        out_mass[k, 0] = math.nan
+        xt, i_end, diverged = record_and_hold(
+            k, xt, vp, vy, cp, cy, p[MASS], substeps, h, param_rows, param_start,
+            dist_start, dist_end, dist_torque, out_x, out_v, out_mass, out_clipped,
+            mp, my, actuator, actuator_noise,
+        )  # fmt: skip
+        if diverged:
+            x[0], x[1], x[2], x[3] = xt
+            return k + 1, i_end, -1
+    x[0], x[1], x[2], x[3] = xt
+    return k1, -1, -1
+
+
+@functools.cache
+def law_loop() -> Any:
+    """:func:`_run_law_samples` compiled for its one signature (built at first use)."""
+    from heli2dof.controllers.compiled import APPLIED_SIGNATURE, STEP_SIGNATURE
+
+    f8, i8 = types.float64, types.int64
+
+    def arr(dtype: Any, ndim: int) -> Any:
+        return types.Array(dtype, ndim, "C")
+
+    signature = types.UniTuple(i8, 3)(
+        i8, i8, arr(f8, 1), i8, f8, arr(f8, 2), arr(i8, 1), arr(i8, 1), arr(i8, 1),
+        arr(f8, 2), arr(f8, 3), f8, types.FunctionType(STEP_SIGNATURE),
+        types.FunctionType(APPLIED_SIGNATURE), arr(f8, 1), arr(f8, 1), arr(f8, 2),
+        arr(f8, 1), arr(f8, 1), arr(f8, 2), arr(f8, 1), arr(f8, 2), arr(f8, 2), arr(f8, 2),
+        arr(f8, 2), arr(types.boolean, 2),
     )  # fmt: skip
+    return compiled(signature=signature, _nrt=False)(_run_law_samples)

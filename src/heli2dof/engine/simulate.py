@@ -11,7 +11,7 @@ from heli2dof.actuator import actuator_arrays
 from heli2dof.controllers.pair import ControllerPair
 from heli2dof.engine.result import SimulationResult
 from heli2dof.model.point_mass import add_point_mass
-from heli2dof.references import reference_samples
+from heli2dof.references import run_references
 from heli2dof.scenario import ControllerSpec, Scenario
 from heli2dof.sensors import sensor_arrays
 
@@ -76,13 +76,7 @@ def plant_inputs(scenario: Scenario, n_samples: int | None = None) -> PlantInput
     x0 = scenario.initial.to_state()
     rows, starts = parameter_schedule(scenario)
     dist = scenario.disturbances
-    refs = np.stack(
-        [
-            reference_samples(scenario.reference_pitch, n, ts),
-            reference_samples(scenario.reference_yaw, n, ts),
-        ],
-        axis=1,
-    )
+    refs = run_references(scenario.reference_pitch, scenario.reference_yaw, n, ts)
     s_cfg, s_state, noise = sensor_arrays(scenario.sensor, x0, ts, n)
     actuator, actuator_noise = actuator_arrays(scenario.actuator, n)
     return PlantInputs(
@@ -94,7 +88,7 @@ def plant_inputs(scenario: Scenario, n_samples: int | None = None) -> PlantInput
         dist_start=np.array([step_index(d.t_s, h) for d in dist], dtype=np.int64),
         dist_end=np.array([step_index(d.t_s + d.duration_s, h) for d in dist], dtype=np.int64),
         dist_torque=np.array([[d.pitch_torque_Nm, d.yaw_torque_Nm] for d in dist]).reshape(-1, 2),
-        refs=np.ascontiguousarray(refs),
+        refs=refs,
         sensor_cfg=s_cfg,
         sensor_state=s_state,
         noise=noise,
@@ -104,7 +98,8 @@ def plant_inputs(scenario: Scenario, n_samples: int | None = None) -> PlantInput
 
 
 class KernelInputs(NamedTuple):
-    """Arguments of :func:`heli2dof.engine.kernel.run_closed_loop` before the outputs."""
+    """Arguments of :func:`heli2dof.engine.kernel.run_samples` after ``k0, k1`` and before
+    the outputs (``x0`` is the state at sample 0, not changed by a run)."""
 
     x0: np.ndarray
     substeps: int
@@ -145,7 +140,7 @@ def kernel_inputs(scenario: Scenario) -> KernelInputs:
 
 
 def allocate_outputs(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Output arrays of :func:`~heli2dof.engine.kernel.run_closed_loop` for ``n`` samples."""
+    """Output arrays of :func:`~heli2dof.engine.kernel.run_samples` for ``n`` samples."""
     return np.empty((n, 4)), np.empty((n, 2)), np.empty((n, 2)), np.zeros((n, 2), dtype=np.bool_)
 
 

@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 from numba import prange
 
+from heli2dof.actuator import N_HEADER
 from heli2dof.engine.kernel import hold_sample, hold_voltages, is_diverged
 from heli2dof.jit import compiled, compiled_parallel
 from heli2dof.params import V_PITCH_MAX, V_YAW_MAX
@@ -281,10 +282,11 @@ def recorded_step(
     cp, cy = clip_action(action_in, action)
     vp, vy = action[0] * p[V_PITCH_MAX], action[1] * p[V_YAW_MAX]
     voltage[0], voltage[1] = vp, vy
+    no_actuator = np.zeros(N_HEADER)  # the environments do not model [actuator] (yet)
     diverged_step = hold_sample(
         k, x, vp, vy, cp, cy, np.nan, substeps, h, param_rows, param_start,
-        dist_start, dist_end, dist_torque, sensor_cfg, sensor_state, noise, y,
-        out_x, out_v, out_mass, out_clipped,
+        dist_start, dist_end, dist_torque, sensor_cfg, sensor_state, noise, no_actuator,
+        np.zeros((1, 2)), y, out_x, out_v, out_mass, out_clipped,
     )  # fmt: skip
     reward, status = finish_sample(
         k + 1, n, x, y, refs[k + 1], action, diverged_step >= 0, limits, weights, features, obs
