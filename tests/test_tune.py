@@ -186,8 +186,8 @@ def test_a_candidate_inside_the_bounds_that_breaks_a_rule_is_refused(tmp_path: P
     # Both ends are whole multiples of step_s, the values between them mostly are not.
     text = OK.split("[tune.bounds]")[0] + '[tune.bounds]\n"sample_time_s" = [0.01, 0.05]\n'
     out = tmp_path / "out"
-    assert main(["tune", str(write(tmp_path, text)), "--out", str(out)]) == 2
+    assert main(["tune", str(write(tmp_path, text)), "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: tune.bounds") and err.count("\n") == 1
     assert "sample_time_s" in err
-    assert not out.exists()
+    assert not out.exists() and not list(tmp_path.glob(".out.*"))

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import signal
 import sys
 from collections.abc import Sequence
 
@@ -31,20 +32,37 @@ class UsageError(Exception):
     """A bad command line or option value; reported as one line, exit 2."""
 
 
+def say(line: str) -> None:
+    """One line of what a command is doing, on stderr (stdout keeps its results)."""
+    print(line, file=sys.stderr, flush=True)
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, not the usage block
         raise UsageError(f"{message} (see '{self.prog} --help')")
 
 
+LONG_RUN_SAMPLES = 10**5
+"""A run of more samples says what it is doing (each phase takes seconds)."""
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from heli2dof.engine import simulate
+    from heli2dof.jit import say_if_compiling
     from heli2dof.outputs import staged_output
     from heli2dof.plotting import plot_trajectory
     from heli2dof.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
-    result = simulate(scenario)
+    long = scenario.n_samples > LONG_RUN_SAMPLES
     with staged_output(args.out) as stage:
+        say_if_compiling()
+        if long:
+            steps = scenario.n_samples * scenario.substeps
+            say(f"run: simulating {scenario.n_samples} samples ({steps:.3g} RK4 steps)...")
+        result = simulate(scenario)
+        if long:
+            say("run: writing trajectory.csv, metrics.json and trajectory.png...")
         result.to_csv(stage / "trajectory.csv")
         (stage / "metrics.json").write_text(json.dumps(result.metrics, indent=2) + "\n")
         plot_trajectory(result, stage / "trajectory.png")
@@ -129,9 +147,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (UsageError, ScenarioError, OutputError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", signal.SIGINT)
+        print(f"error: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
+        return 128 + signum
 
 
 if __name__ == "__main__":

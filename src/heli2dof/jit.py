@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
+import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -84,3 +85,34 @@ compiled = _decorator()
 
 compiled_parallel = _decorator(parallel=True)
 """:data:`compiled` plus ``parallel=True`` (for ``prange`` loops)."""
+
+
+def is_cached(function: Callable) -> bool:
+    """Whether a compiled function's machine code is in the cache already.
+
+    Then its first call in a process loads it (a fraction of a second) instead of
+    compiling it (seconds). Anything that is not a cached numba function counts as
+    cached.
+    """
+    try:
+        index = Path(function._cache._cache_file._index_path)
+    except AttributeError:
+        return True
+    return index.exists()
+
+
+def say_if_compiling(*functions: Callable) -> None:
+    """Print one line on stderr when the simulator (or ``functions``) must be compiled first.
+
+    That happens once after heli2dof is installed or changed, and takes a few seconds.
+    """
+    from heli2dof.engine.kernel import run_closed_loop
+    from heli2dof.sweeps.batch import run_batch
+
+    if not all(map(is_cached, (run_closed_loop, run_batch, *functions))):
+        print(
+            "compiling the simulator (once after installing or changing heli2dof; "
+            "a few seconds)...",
+            file=sys.stderr,
+            flush=True,
+        )

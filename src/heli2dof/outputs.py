@@ -1,49 +1,365 @@
-"""Writing output folders all at once: files are made in a hidden staging folder
-beside the target and moved in only when every one of them is complete, so a
-failed or interrupted command leaves nothing half-written."""
+"""Writing output folders all or nothing.
+
+:func:`staged_output` gives a command a hidden staging folder beside its target
+(``.NAME.stage-PID-XXXXXXXX``); only when the command has written everything is the
+staging folder swapped in for the target in one step, so the target is at every
+moment either the whole old folder or the whole new one, never a mix:
+
+- on Linux the swap is one ``renameat2(RENAME_EXCHANGE)`` call, atomic even under
+  ``SIGKILL``; elsewhere it is two renames (old aside, new in) with the old folder
+  put back if the second fails;
+- a failure before or during the swap leaves the old folder, if any, as it was, and
+  removes the staging folder;
+- SIGTERM, SIGINT and SIGHUP raise :class:`Interrupted` while a command writes, so
+  the staging folder is removed on them too; during the swap and the clean-up they
+  wait until it is done. Only ``SIGKILL`` (or a power loss) can leave a staging
+  folder behind; the next command writing to the same target removes it.
+
+Everything is checked before the command computes anything: the target is a
+folder or absent, no parent of it is a file, its parent and the target (with its
+subfolders) can be written. An existing folder is replaced only when it is empty
+or was written this way (it holds :data:`MARKER`): a folder of the user's own files
+is refused, never deleted.
+
+:func:`staged_entries` is the same for a few entries of a folder that also holds
+other things (a sweep's summaries beside its part files): the entries are staged
+inside the folder and replaced together, the old ones restored if a replacement
+fails.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import errno
 import os
+import secrets
 import shutil
-import tempfile
+import signal
+import sys
+import threading
 from collections.abc import Iterator
 from pathlib import Path
+
+MARKER = ".heli2dof-output"
+"""The file that marks a folder written by :func:`staged_output` (it may be replaced whole)."""
+
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
+"""Signals that stop a command cleanly: staging folders are removed first."""
+
+_MARKER_TEXT = (
+    "Written by heli2dof. The next heli2dof command writing to this folder replaces it whole.\n"
+)
+_STAGE = "stage"
+_RENAME_EXCHANGE = 2
 
 
 class OutputError(OSError):
     """The output folder cannot be used (the message names it)."""
 
 
-@contextlib.contextmanager
-def staged_output(out_dir: str | Path) -> Iterator[Path]:
-    """Yield a staging folder; on success move its contents into ``out_dir``.
+class Interrupted(KeyboardInterrupt):
+    """A stop signal arrived while output was being written.
 
-    Existing files of the same name in ``out_dir`` are replaced; others are kept.
+    Attributes
+    ----------
+    signum : int
+        The signal (``signal.SIGTERM``, ``SIGINT`` or ``SIGHUP``).
+    """
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+# --------------------------------------------------------------------------- stop signals
+
+_signals = {"depth": 0, "defer": 0, "pending": None}
+
+
+def _on_signal(signum: int, _frame) -> None:
+    if _signals["defer"]:
+        _signals["pending"] = signum
+        return
+    raise Interrupted(signum)
+
+
+@contextlib.contextmanager
+def stop_signals() -> Iterator[None]:
+    """While inside, SIGTERM, SIGINT and SIGHUP raise :class:`Interrupted`.
+
+    So ``finally`` clauses (removing a staging folder) run on them as on Ctrl-C. A
+    signal the process ignores (``nohup``) stays ignored. Outside the main thread
+    (where Python cannot set handlers) this does nothing.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {s: signal.getsignal(s) for s in STOP_SIGNALS}
+    for s, handler in previous.items():
+        if handler is not signal.SIG_IGN:
+            signal.signal(s, _on_signal)
+    _signals["depth"] += 1
+    try:
+        yield
+    finally:
+        _signals["depth"] -= 1
+        if not _signals["depth"]:
+            for s, handler in previous.items():
+                signal.signal(s, handler)
+    pending, _signals["pending"] = _signals["pending"], None
+    if pending is not None and not _signals["depth"]:
+        raise Interrupted(pending)
+
+
+@contextlib.contextmanager
+def _signals_deferred() -> Iterator[None]:
+    """A stop signal arriving inside waits until the end (swaps and clean-ups finish)."""
+    _signals["defer"] += 1
+    try:
+        yield
+    finally:
+        _signals["defer"] -= 1
+    if not _signals["defer"] and _signals["pending"] is not None:
+        pending, _signals["pending"] = _signals["pending"], None
+        raise Interrupted(pending)
+
+
+# --------------------------------------------------------------------------- checks
+
+
+def _cause(exc: OSError) -> str:
+    return exc.strerror or str(exc)
+
+
+def _file_on_the_way(out: Path) -> Path | None:
+    """The first existing ancestor of ``out`` that is not a folder, if any."""
+    for parent in reversed(out.absolute().parents):
+        if parent.exists() and not parent.is_dir():
+            return parent
+    return None
+
+
+def check_writable(folder: Path, out: Path) -> None:
+    """``folder`` (``out`` or one inside it) can be written, else an :class:`OutputError`."""
+    if not os.access(folder, os.W_OK | os.X_OK):
+        shown = "" if folder == out else f" ({folder.relative_to(out)})"
+        raise OutputError(f"--out {out}: cannot write there{shown} (permission denied)")
+
+
+def check_path(out_dir: str | Path) -> Path:
+    """Check that ``out_dir`` names a folder that is or can be made; returns it as a Path.
+
+    Raises
+    ------
+    OutputError
+        When ``out_dir`` names no folder (``""``, ``.``), lies under a file, is a
+        file or a symbolic link, or cannot be written.
     """
     out = Path(out_dir)
+    if str(out_dir) == "" or out.name in ("", ".", ".."):
+        raise OutputError(f"--out {str(out_dir)!r}: give the name of a folder to write")
+    blocking = _file_on_the_way(out)
+    if blocking is not None:
+        raise OutputError(f"--out {out}: {blocking} is a file, not a folder")
+    if out.is_symlink():
+        raise OutputError(f"--out {out} is a symbolic link: give the folder it points to")
     if out.exists() and not out.is_dir():
         raise OutputError(f"--out {out} exists and is not a folder")
-    parent = out.resolve().parent
+    if out.is_dir():
+        check_writable(out, out)
+    return out
+
+
+def check_target(out_dir: str | Path) -> Path:
+    """:func:`check_path`, and an existing folder must be empty or written by heli2dof.
+
+    Raises
+    ------
+    OutputError
+        Also when ``out_dir`` is a non-empty folder heli2dof did not write (it is
+        never deleted then).
+    """
+    out = check_path(out_dir)
+    if out.is_dir():
+        entries = sorted(p.name for p in out.iterdir())
+        if entries and MARKER not in entries:
+            shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
+            raise OutputError(
+                f"--out {out} holds files heli2dof did not write ({shown}); it would be "
+                "replaced whole: give a new or empty folder"
+            )
+        for root, dirs, _files in os.walk(out):  # the old files must be removable
+            check_writable(Path(root), out)
+            dirs[:] = [d for d in dirs if not os.path.islink(os.path.join(root, d))]
+    return out
+
+
+# --------------------------------------------------------------------------- staging
+
+
+def _stage_prefix(name: str) -> str:
+    return f".{name}.{_STAGE}-"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_stale_stages(folder: Path, prefix: str) -> None:
+    """Remove staging folders ``folder/PREFIX<pid>-...`` left by processes no longer alive."""
+    with contextlib.suppress(OSError):
+        for path in folder.glob(f"{prefix}*"):
+            pid = path.name[len(prefix) :].split("-")[0]
+            if pid.isdigit() and int(pid) != os.getpid() and not _pid_alive(int(pid)):
+                shutil.rmtree(path, ignore_errors=True)
+
+
+def _make_stage(parent: Path, prefix: str, what: Path) -> Path:
+    stage = parent / f"{prefix}{os.getpid()}-{secrets.token_hex(4)}"
     try:
         parent.mkdir(parents=True, exist_ok=True)
-        stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=parent))
+        stage.mkdir()
     except OSError as exc:
-        raise OutputError(f"--out {out}: cannot write there ({exc.strerror})") from None
+        raise OutputError(f"--out {what}: cannot write there ({_cause(exc)})") from None
+    return stage
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths in one atomic step (Linux ``renameat2``); False where unsupported."""
     try:
-        yield stage
-        out.mkdir(exist_ok=True)
-        items = list(stage.iterdir())
+        renameat2 = ctypes.CDLL(None, use_errno=True).renameat2
+    except (AttributeError, OSError):
+        return False
+    at_fdcwd = -100
+    if renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
+def _swap_in(stage: Path, out: Path) -> None:
+    """Put ``stage`` at ``out``; an old ``out`` ends at ``stage`` (to be removed)."""
+    if not out.exists():
+        os.rename(stage, out)
+        return
+    if _exchange(stage, out):
+        return
+    aside = stage.with_name(stage.name + "-old")
+    os.rename(out, aside)
+    try:
+        os.rename(stage, out)
+    except OSError:
+        os.rename(aside, out)
+        raise
+    os.rename(aside, stage)
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+@contextlib.contextmanager
+def staged_output(out_dir: str | Path) -> Iterator[Path]:
+    """Yield a staging folder; on success it replaces ``out_dir`` whole, in one step.
+
+    Enter it before computing: the target is checked (:func:`check_target`) and the
+    staging folder made on entry, so an unusable ``--out`` is reported before any
+    work. On an exception or a stop signal inside, ``out_dir`` is left as it was and
+    the staging folder is removed.
+
+    Raises
+    ------
+    OutputError
+        When ``out_dir`` cannot be used or replaced (the message names the cause).
+    """
+    out = check_target(out_dir)
+    parent = out.absolute().parent
+    prefix = _stage_prefix(out.name)
+    remove_stale_stages(parent, prefix)
+    with stop_signals():
+        with _signals_deferred():
+            stage = _make_stage(parent, prefix, out)
+        try:
+            (stage / MARKER).write_text(_MARKER_TEXT, encoding="utf-8")
+            yield stage
+            with _signals_deferred():
+                os.chmod(stage, 0o777 & ~_umask())
+                try:
+                    _swap_in(stage, out)
+                except OSError as exc:
+                    raise OutputError(f"--out {out}: cannot replace it ({_cause(exc)})") from None
+        finally:
+            with _signals_deferred():
+                shutil.rmtree(stage, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def staged_entries(folder: str | Path) -> Iterator[Path]:
+    """Yield a staging folder inside ``folder``; on success its entries replace theirs together.
+
+    Entries of ``folder`` the staging folder does not hold are kept. If moving one
+    entry in fails, those already moved are taken out again and the old ones put
+    back, so ``folder`` keeps its old entries.
+
+    Raises
+    ------
+    OutputError
+        When ``folder`` cannot be written, or an entry cannot be replaced.
+    """
+    folder = Path(folder)
+    prefix = f".{_STAGE}-"
+    remove_stale_stages(folder, prefix)
+    with stop_signals():
+        with _signals_deferred():
+            stage = _make_stage(folder, prefix, folder)
+        try:
+            yield stage
+            with _signals_deferred():
+                _replace_entries(stage, folder)
+        finally:
+            with _signals_deferred():
+                shutil.rmtree(stage, ignore_errors=True)
+
+
+def _replace_entries(stage: Path, folder: Path) -> None:
+    """Move every entry of ``stage`` into ``folder``; all or none (old ones end in ``stage``)."""
+    old = stage / f".{_STAGE}-old"
+    items = [p for p in stage.iterdir() if p != old]
+    for item in items:
+        target = folder / item.name
+        if target.exists() and target.is_dir() != item.is_dir():
+            kind = "a folder" if target.is_dir() else "a file"
+            raise OutputError(f"--out {folder}: {item.name} is already there as {kind}")
+    old.mkdir()
+    done: list[tuple[Path, Path]] = []
+    try:
         for item in items:
-            target = out / item.name
-            if target.exists() and target.is_dir() != item.is_dir():
-                kind = "a folder" if target.is_dir() else "a file"
-                raise OutputError(f"--out {out}: {item.name} is already there as {kind}")
-        for item in items:
-            target = out / item.name
-            if target.is_dir() and item.is_dir():
-                shutil.rmtree(target)
-            os.replace(item, target)
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
+            target = folder / item.name
+            if target.exists():
+                os.rename(target, old / item.name)
+            done.append((item, target))
+            os.rename(item, target)
+    except OSError as exc:
+        for item, target in reversed(done):
+            with contextlib.suppress(OSError):
+                if target.exists() and not item.exists():
+                    os.rename(target, item)
+                if (old / item.name).exists():
+                    os.rename(old / item.name, target)
+        raise OutputError(f"--out {folder}: cannot replace {item.name} ({_cause(exc)})") from None
+
+
+def warning(message: str) -> None:
+    """One line ``warning: ...`` on stderr (something was repaired; the command goes on)."""
+    print(f"warning: {message}", file=sys.stderr)

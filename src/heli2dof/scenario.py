@@ -23,7 +23,15 @@ from heli2dof.params import FIELDS as PLANT_FIELDS
 from heli2dof.params import PlantParams
 
 MAX_COUNT = 10**8
-"""Upper bound on samples per run and RK4 steps per sample (guards against absurd inputs)."""
+"""Upper bound on RK4 steps per sample (guards against absurd inputs)."""
+
+MAX_SAMPLES = 10**6
+"""Upper bound on controller samples per run. A run keeps its whole trajectory in memory
+and ``heli2dof run`` writes and plots it: at this length that peaked at about 1 GB (and
+took 27 s) on the reference machine."""
+
+MAX_PLANT_STEPS = 10**9
+"""Upper bound on RK4 steps per run (samples x steps per sample): about 75 s of one core."""
 
 
 class ScenarioError(ValueError):
@@ -565,10 +573,16 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
             "model is singular, so backstepping on both axes cannot solve its voltages"
         )
     samples = scenario.duration_s / scenario.sample_time_s
-    if samples > MAX_COUNT:
+    if samples > MAX_SAMPLES:
         raise ScenarioError(
-            f"duration_s / sample_time_s must be at most {MAX_COUNT:.0e} samples "
-            f"(got {samples:.3g})"
+            f"duration_s / sample_time_s must be at most {MAX_SAMPLES:.0e} samples (got "
+            f"{samples:.3g}): a run keeps its whole trajectory in memory, about 1 kB a sample"
+        )
+    steps = samples * scenario.substeps
+    if steps > MAX_PLANT_STEPS:
+        raise ScenarioError(
+            f"duration_s / step_s must be at most {MAX_PLANT_STEPS:.0e} RK4 steps per run "
+            f"(got {steps:.3g}; 1e9 steps take about 75 s of one core)"
         )
     if scenario.n_samples < 1:
         raise ScenarioError(

@@ -37,6 +37,7 @@ from heli2dof.experiments.export import (
     write_paper_mat,
 )
 from heli2dof.experiments.report import FigureSection, findings, write_report
+from heli2dof.jit import say_if_compiling
 from heli2dof.outputs import staged_output
 from heli2dof.scenario import Scenario, load_scenario, parse_scenario, read_toml
 from heli2dof.sweeps.spec import with_values
@@ -265,6 +266,7 @@ def _cmd_paper(args: argparse.Namespace) -> int:
             started = True
             progress.update(task, description=description, total=total)
 
+        say_if_compiling()
         found = reproduce(args.out, quick=args.quick, advance=advance)
         progress.advance(task)
     label, window, aibs, lqr = found["comparisons"][0]

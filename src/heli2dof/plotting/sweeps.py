@@ -23,15 +23,25 @@ def _positions(values: list[Any]) -> tuple[np.ndarray, list[str] | None]:
     return np.array([labels.index(str(v)) for v in values], dtype=float), labels
 
 
+PLOT_RUNS = 50_000
+"""Runs drawn at most: of a larger sweep, every k-th run (the title says which)."""
+
+
 def plot_sweep(table: pa.Table, spec: SweepSpec, folder: str | Path) -> list[Path]:
     """One figure per varied key, ``folder/rms_vs_<key>.png``; returns their paths.
 
     Runs that diverged are drawn as red crosses along the top of each panel (their
     RMS error covers only the samples before divergence); colours are controller
-    settings (:func:`heli2dof.sweeps.summary.settings`).
+    settings (:func:`heli2dof.sweeps.summary.settings`). Of more than
+    :data:`PLOT_RUNS` runs, every k-th is drawn.
     """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    stride = -(-table.num_rows // PLOT_RUNS)
+    shown = f"{spec.n_runs} runs"
+    if stride > 1:
+        table = table.take(np.arange(0, table.num_rows, stride))
+        shown += f", every {stride}th drawn"
     groups = settings(table, spec)
     diverged = table.column("diverged").to_numpy(zero_copy_only=False)
     paths = []
@@ -60,7 +70,7 @@ def plot_sweep(table: pa.Table, spec: SweepSpec, folder: str | Path) -> list[Pat
                 ax.set_xticks(range(len(labels)), labels)
             if ax.get_legend_handles_labels()[0]:
                 ax.legend(fontsize="small")
-        fig.suptitle(f"{spec.base_name}: {spec.n_runs} runs")
+        fig.suptitle(f"{spec.base_name}: {shown}")
         path = folder / f"rms_vs_{key.replace('.', '_')}.png"
         fig.savefig(path, dpi=100)
         plt.close(fig)

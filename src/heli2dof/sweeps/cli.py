@@ -11,6 +11,7 @@ import argparse
 import csv
 import functools
 import json
+import sys
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -56,8 +57,11 @@ def _scheduler_address(text: str) -> str:
 
 
 @contextmanager
-def _progress(enabled: bool):
-    """A rich progress bar (runs done, rate, time left) on stderr; yields (start, advance)."""
+def _progress(enabled: bool, label: str = "runs"):
+    """A rich progress bar (runs done, rate, time left) on stderr; yields (start, advance).
+
+    A tuning may stop before its last generation: its bar then ends short of the total.
+    """
     from rich.console import Console
     from rich.progress import (
         BarColumn,
@@ -69,7 +73,7 @@ def _progress(enabled: bool):
     )
 
     progress = Progress(
-        TextColumn("runs"),
+        TextColumn(label),
         BarColumn(),
         MofNCompleteColumn(),
         TextColumn("{task.fields[rate]}"),
@@ -114,26 +118,69 @@ def _backend(args: argparse.Namespace):
     return db.dask_backend(scheduler=args.scheduler, local_workers=args.dask_local), option
 
 
+LARGE_RUNS = 10**7
+"""A sweep (or tuning) of more runs than this runs only with ``--yes``."""
+
+
+def _duration(seconds: float) -> str:
+    """``"40 s"``, ``"12 min"``, ``"3.2 h"``, ``"5.1 days"``, ``"2.3e+03 years"``."""
+    for unit, size in (("years", 365.25 * 86400), ("days", 86400), ("h", 3600), ("min", 60)):
+        if seconds >= 2 * size:
+            return f"{seconds / size:.3g} {unit}"
+    return f"{seconds:.0f} s"
+
+
+def _size(n_bytes: float) -> str:
+    """``"512 B"``, ``"3.4 MB"``, ``"1.6 TB"``."""
+    for unit, size in (("PB", 1e15), ("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n_bytes >= size:
+            return f"{n_bytes / size:.3g} {unit}"
+    return f"{n_bytes:.0f} B"
+
+
+def _check_size(runs: int, what: str, yes: bool) -> None:
+    from heli2dof.cli import UsageError
+
+    if runs > LARGE_RUNS and not yes:
+        raise UsageError(f"{what}; above {LARGE_RUNS:.0e} runs it starts only with --yes")
+
+
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from heli2dof.cli import UsageError
-    from heli2dof.outputs import staged_output
+    from heli2dof.jit import say_if_compiling
+    from heli2dof.outputs import staged_entries, stop_signals
+    from heli2dof.sweeps.batch import default_workers
     from heli2dof.sweeps.dask_backend import DaskError
-    from heli2dof.sweeps.runner import RUNS, run_sweep, write_table
+    from heli2dof.sweeps.runner import RUNS, plan_sweep, run_sweep
     from heli2dof.sweeps.spec import load_sweep
-    from heli2dof.sweeps.summary import is_success, settings, summary_markdown
+    from heli2dof.sweeps.summary import is_success, read_table, settings, summary_markdown
 
     t0 = time.perf_counter()
     spec = load_sweep(args.sweep)
     backend, option = _backend(args)
+    plan = plan_sweep(spec, args.out, args.trajectories)
+    if option is None:
+        cores = args.workers or default_workers()
+        when = f"{_duration(plan.seconds(cores))} on {cores} cores"
+    else:
+        when = f"{_duration(plan.seconds(1))} of one core's time, shared by the cluster"
+    line = (
+        f"sweep: {plan.runs} runs ({plan.done} done) of {plan.samples:.0f} samples "
+        f"({plan.steps:.3g} RK4 steps) each; estimated {when}, {_size(plan.disk_bytes)} on disk"
+    )
+    _check_size(plan.runs, line, args.yes)
+    if not args.quiet:
+        print(line, file=sys.stderr)
+        say_if_compiling()
     counts = {}
-    with _progress(not args.quiet) as (start, advance):
+    with stop_signals(), _progress(not args.quiet) as (start, advance):
 
         def on_start(total: int, done: int) -> None:
             counts["done"] = done
             start(total, done)
 
         try:
-            table = run_sweep(
+            folder = run_sweep(
                 spec,
                 args.out,
                 trajectories=args.trajectories,
@@ -144,8 +191,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             )
         except DaskError as exc:
             raise UsageError(f"{option}: {exc}") from None
-    with staged_output(args.out) as stage:
-        write_table(table, stage / RUNS)
+    with staged_entries(args.out) as stage:
+        folder.write_runs(stage / RUNS)
+        table = read_table(stage / RUNS, spec)
         (stage / "summary.md").write_text(summary_markdown(table, spec), encoding="utf-8")
         if not args.no_plots:
             from heli2dof.plotting.sweeps import plot_sweep
@@ -165,13 +213,24 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
+    from heli2dof.jit import say_if_compiling
     from heli2dof.outputs import staged_output
     from heli2dof.plotting.sweeps import plot_convergence
     from heli2dof.sweeps.tune import history_rows, load_tune, report, summary_lines, tune
 
     spec = load_tune(args.tune)
+    line = (
+        f"tune: {spec.population} candidates x {spec.sweep.n_runs} scenarios per generation, "
+        f"up to {spec.maxiter} generations: at most {spec.max_runs} runs"
+    )
+    _check_size(spec.max_runs, line, args.yes)
     with staged_output(args.out) as stage:
-        result = tune(spec, workers=args.workers)
+        if not args.quiet:
+            print(line, file=sys.stderr)
+            say_if_compiling()
+        with _progress(not args.quiet, "tune runs") as (start, advance):
+            start(spec.max_runs, 0)
+            result = tune(spec, workers=args.workers, on_batch=advance)
         (stage / "tune.json").write_text(json.dumps(report(spec, result), indent=2) + "\n")
         header, rows = history_rows(spec, result)
         with open(stage / "history.csv", "w", newline="", encoding="utf-8") as fh:
@@ -205,6 +264,10 @@ def _command(
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
     parser.add_argument(
         "--workers", type=_positive_int, metavar="N", help="local threads (default: all cores)"
+    )
+    parser.add_argument("--quiet", action="store_true", help="no plan line, no progress bar")
+    parser.add_argument(
+        "--yes", action="store_true", help=f"start a job of more than {LARGE_RUNS:.0e} runs"
     )
     parser.set_defaults(handler=handler)
     return parser
@@ -245,7 +308,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="start a local Dask cluster of N worker processes on 127.0.0.1",
     )
     sweep.add_argument("--no-plots", action="store_true", help="skip DIR/plots/")
-    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     _command(
         subparsers,
         "tune",

@@ -8,17 +8,22 @@ extra: ``pip install "heli2dof[dask]"``. This module imports it only when used.
 
 from __future__ import annotations
 
+import itertools
 import logging
 from collections.abc import Iterator
 from types import ModuleType
 
 from heli2dof.scenario import Scenario
-from heli2dof.sweeps.runner import Backend, ChunkResult, run_chunk
+from heli2dof.sweeps.runner import Backend, ChunkResult, Work, run_chunk
 
 INSTALL_HINT = 'pip install "heli2dof[dask]"'
 
 CONNECT_TIMEOUT_S = 30.0
 """How long to wait for a scheduler (s)."""
+
+IN_FLIGHT_PER_THREAD = 2
+"""Chunks sent ahead per worker thread: the cluster stays busy, and the client builds
+and holds only these chunks' scenarios, however many runs the sweep has."""
 
 
 class DaskError(RuntimeError):
@@ -52,10 +57,10 @@ def dask_backend(scheduler: str | None = None, local_workers: int | None = None)
     """
     distributed = require_distributed()
 
-    def run(
-        work: list[tuple[list[int], list[Scenario]]], trajectories: bool
-    ) -> Iterator[ChunkResult]:
-        if not work:
+    def run(work: Work, trajectories: bool) -> Iterator[ChunkResult]:
+        work = iter(work)
+        first = next(work, None)
+        if first is None:
             return
         try:
             if scheduler is not None:
@@ -77,13 +82,21 @@ def dask_backend(scheduler: str | None = None, local_workers: int | None = None)
         except (OSError, TimeoutError) as exc:
             raise DaskError(f"cannot reach the cluster ({exc})") from None
         try:
-            futures = [
-                client.submit(run_chunk, runs, scenarios, trajectories, 1, pure=False)
-                for runs, scenarios in work
-            ]
-            for future in distributed.as_completed(futures):
+
+            def submit(chunk: tuple[list[int], list[Scenario]]):
+                runs, scenarios = chunk
+                return client.submit(run_chunk, runs, scenarios, trajectories, 1, pure=False)
+
+            threads = sum(client.nthreads().values()) or 1
+            futures = distributed.as_completed([submit(first)])
+            for chunk in itertools.islice(work, IN_FLIGHT_PER_THREAD * threads - 1):
+                futures.add(submit(chunk))
+            for future in futures:
                 yield future.result()
                 future.release()
+                chunk = next(work, None)
+                if chunk is not None:
+                    futures.add(submit(chunk))
         finally:
             client.close()
             if cluster is not None:

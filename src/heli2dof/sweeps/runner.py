@@ -28,7 +28,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from heli2dof.engine.result import CSV_COLUMNS
-from heli2dof.outputs import OutputError
+from heli2dof.outputs import OutputError, check_path, check_writable, warning
 from heli2dof.scenario import Scenario
 from heli2dof.sweeps import DEFAULT_CHUNK
 from heli2dof.sweeps.batch import simulate_many
@@ -76,14 +76,48 @@ def run_chunk(
     )
 
 
-def chunks(runs: Sequence[int], size: int) -> list[list[int]]:
-    """Consecutive pieces of ``runs`` of at most ``size``."""
-    return [list(runs[i : i + size]) for i in range(0, len(runs), size)]
+Work = Iterable[tuple[list[int], list[Scenario]]]
+"""Chunks to run, ``(runs, their scenarios)``, built lazily as a back end asks for them."""
 
 
-def local_backend(
-    work: Iterable[tuple[list[int], list[Scenario]]], trajectories: bool, workers: int | None
-) -> Iterator[ChunkResult]:
+def pending_ranges(done: Sequence[range], total: int) -> Iterator[range]:
+    """The runs of ``range(total)`` not in ``done`` (disjoint ranges sorted by start)."""
+    start = 0
+    for block in (*done, range(total, total)):
+        if block.start > start:
+            yield range(start, block.start)
+        start = max(start, block.stop)
+
+
+def lazy_work(
+    spec: SweepSpec, pending: Iterable[range], size: int, trajectories: bool
+) -> Iterator[tuple[list[int], list[Scenario]]]:
+    """Chunks of pending runs with their scenarios, each built only when it is taken.
+
+    A chunk is at most ``size`` consecutive runs of one pending range (so a part file
+    always holds an unbroken range) and is closed early when its runs would need more
+    than :data:`CHUNK_BYTES` (:data:`BYTES_PER_SAMPLE` per sample, and the trajectory
+    table's when kept).
+    """
+    per_sample = BYTES_PER_SAMPLE + (TRAJECTORY_BYTES if trajectories else 0)
+    for block in pending:
+        runs: list[int] = []
+        scenarios: list[Scenario] = []
+        load = 0
+        for run in block:
+            scenario = spec.run_scenario(run)
+            cost = scenario.n_samples * per_sample
+            if runs and (len(runs) == size or load + cost > CHUNK_BYTES):
+                yield runs, scenarios
+                runs, scenarios, load = [], [], 0
+            runs.append(run)
+            scenarios.append(scenario)
+            load += cost
+        if runs:
+            yield runs, scenarios
+
+
+def local_backend(work: Work, trajectories: bool, workers: int | None) -> Iterator[ChunkResult]:
     """Run chunks one after the other, each on all local cores."""
     for runs, scenarios in work:
         yield run_chunk(runs, scenarios, trajectories, workers)
@@ -120,24 +154,31 @@ class SweepFolder:
     Raises
     ------
     OutputError
-        When the folder cannot be used; nothing is written then.
+        When the folder cannot be used. Nothing is written until :meth:`prepare`.
     """
 
-    def __init__(self, out: Path, spec: SweepSpec, trajectories: bool) -> None:
-        self.out, self.spec, self.trajectories = Path(out), spec, trajectories
+    def __init__(
+        self,
+        out: Path,
+        spec: SweepSpec,
+        trajectories: bool,
+        warn: Callable[[str], None] = warning,
+    ) -> None:
+        self.out, self.spec, self.trajectories = check_path(out), spec, trajectories
+        self.warn = warn
         manifest = {
             "definition_sha256": spec.digest,
             "runs": spec.n_runs,
             "trajectories": trajectories,
         }
         path = self.out / MANIFEST
-        if self.out.exists() and not self.out.is_dir():
-            raise OutputError(f"--out {self.out} exists and is not a folder")
         if path.exists():
             try:
                 old = json.loads(path.read_text(encoding="utf-8"))
             except (OSError, ValueError) as exc:
                 raise OutputError(f"--out {self.out}: unreadable {MANIFEST} ({exc})") from None
+            if not isinstance(old, dict):
+                raise OutputError(f"--out {self.out}: unreadable {MANIFEST} (not a JSON object)")
             if old.get("definition_sha256") != spec.digest:
                 raise OutputError(
                     f"--out {self.out} holds a different sweep (another sweep file or base "
@@ -150,13 +191,23 @@ class SweepFolder:
                 )
         elif self.out.exists() and any(self.out.iterdir()):
             raise OutputError(f"--out {self.out} is not empty and holds no sweep")
+        self._manifest = json.dumps(manifest, indent=2) + "\n"
+
+    def prepare(self) -> None:
+        """Make the folder, its manifest and part folders; remove files a killed run left.
+
+        Raises
+        ------
+        OutputError
+            When the folder cannot be written.
+        """
+        path = self.out / MANIFEST
         try:
             (self.out / PARTS).mkdir(parents=True, exist_ok=True)
-            if trajectories:
+            if self.trajectories:
                 (self.out / TRAJECTORIES).mkdir(exist_ok=True)
             if not path.exists():
-                text = json.dumps(manifest, indent=2) + "\n"
-                _write_atomic(path, lambda p: p.write_text(text, encoding="utf-8"))
+                _write_atomic(path, lambda p: p.write_text(self._manifest, encoding="utf-8"))
             for stale in (
                 *self.out.glob(f"{PARTS}/.*.tmp"),
                 *self.out.glob(f"{TRAJECTORIES}/.*.tmp"),
@@ -164,16 +215,56 @@ class SweepFolder:
                 stale.unlink()  # left by a killed run
         except OSError as exc:
             raise OutputError(f"--out {self.out}: cannot write there ({exc.strerror})") from None
+        for sub in (PARTS, TRAJECTORIES) if self.trajectories else (PARTS,):
+            check_writable(self.out / sub, self.out)
 
     def _parts(self) -> list[Path]:
-        return sorted((self.out / PARTS).glob("part-*.parquet"))
+        """Part files in run order (named by their first run)."""
+        parts = (self.out / PARTS).glob("part-*.parquet")
+        return sorted(parts, key=lambda p: int(p.stem.removeprefix("part-")))
 
-    def done_runs(self) -> set[int]:
-        """Runs whose rows are on disk."""
-        done: set[int] = set()
-        for part in self._parts():
-            done.update(pq.read_table(part, columns=["run"]).column("run").to_pylist())
-        return done
+    def _part_runs(self, part: Path, repair: bool) -> list[range]:
+        """The runs of a part file as unbroken ranges; none for an unreadable part.
+
+        A part is written under a temporary name and moved into place, so it is
+        whole unless something outside (a full disk, a copy cut short) damaged it:
+        with ``repair`` such a part is deleted with a warning, and its runs are run
+        again.
+        """
+        try:
+            runs = pq.read_table(part, columns=["run"]).column("run").to_numpy()
+        except (OSError, ValueError, KeyError, pa.ArrowException) as exc:
+            if repair:
+                self.warn(f"{part} is unreadable ({exc}); its runs will be run again")
+                part.unlink()
+            return []
+        breaks = np.flatnonzero(np.diff(runs) != 1) + 1
+        return [range(int(b[0]), int(b[-1]) + 1) for b in np.split(runs, breaks) if b.size]
+
+    def done_runs(self, repair: bool = False) -> list[range]:
+        """Runs whose rows are on disk, as disjoint ranges sorted by start.
+
+        ``repair`` deletes unreadable part files (see :meth:`_part_runs`).
+
+        Raises
+        ------
+        OutputError
+            When two part files hold the same run (a folder changed by hand).
+        """
+        blocks = [r for part in self._parts() for r in self._part_runs(part, repair)]
+        blocks.sort(key=lambda r: r.start)
+        merged: list[range] = []
+        for block in blocks:
+            if merged and block.start < merged[-1].stop:
+                raise OutputError(
+                    f"--out {self.out}: two part files hold run {block.start}; "
+                    "the folder was changed outside heli2dof, use a new one"
+                )
+            if merged and block.start == merged[-1].stop:
+                merged[-1] = range(merged[-1].start, block.stop)
+            else:
+                merged.append(block)
+        return merged
 
     def rows(self, result: ChunkResult) -> pa.Table:
         """A chunk's rows: ``run``, the varied keys, ``seed``, then the metrics."""
@@ -190,32 +281,92 @@ class SweepFolder:
         return pa.table(columns)
 
     def write(self, result: ChunkResult) -> None:
-        """Write a finished chunk: trajectories first, then its part file (the commit)."""
-        if result.trajectories is not None:
-            for run, table in zip(result.runs, result.trajectories, strict=True):
-                traj = pa.table(dict(zip(CSV_COLUMNS, table.T, strict=True)))
-                path = self.out / TRAJECTORIES / f"run-{run:06d}.parquet"
-                _write_atomic(path, lambda p, t=traj: pq.write_table(t, p))
+        """Write a finished chunk: trajectories first, then its part file (the commit).
+
+        Raises
+        ------
+        OutputError
+            When a file cannot be written (a full disk): the chunk's runs are not done.
+        """
         part = self.out / PARTS / f"part-{result.runs[0]:07d}.parquet"
         table = self.rows(result)
-        _write_atomic(part, lambda p: pq.write_table(table, p))
+        try:
+            if result.trajectories is not None:
+                for run, traj in zip(result.runs, result.trajectories, strict=True):
+                    columns = pa.table(dict(zip(CSV_COLUMNS, traj.T, strict=True)))
+                    path = self.out / TRAJECTORIES / f"run-{run:06d}.parquet"
+                    _write_atomic(path, lambda p, t=columns: pq.write_table(t, p))
+            _write_atomic(part, lambda p: pq.write_table(table, p))
+        except OSError as exc:
+            raise OutputError(
+                f"--out {self.out}: cannot write {part.name} ({exc.strerror or exc}); "
+                "the same command resumes from the runs already written"
+            ) from None
 
-    def table(self) -> pa.Table:
-        """Every run's row, sorted by run (all runs must be done)."""
-        table = pa.concat_tables([pq.read_table(p) for p in self._parts()])
-        table = table.sort_by("run").combine_chunks()
-        if table.column("run").to_pylist() != list(range(self.spec.n_runs)):
-            raise OutputError(f"--out {self.out}: the part files do not hold every run once")
-        return table
+    def write_runs(self, path: Path) -> None:
+        """Join the part files, in run order, into the Parquet file ``path``, streaming.
+
+        Only one part is in memory at a time. Every run must be there exactly once.
+
+        Raises
+        ------
+        OutputError
+            When the parts do not hold every run of the sweep exactly once.
+        """
+        expected, in_order = 0, True
+        writer = None
+        try:
+            for part in self._parts():
+                table = pq.read_table(part)
+                runs = table.column("run").to_numpy()
+                if not np.array_equal(runs, np.arange(expected, expected + runs.size)):
+                    in_order = False
+                    break
+                expected += runs.size
+                if writer is None:
+                    writer = pq.ParquetWriter(path, table.schema)
+                writer.write_table(table.cast(writer.schema))
+        finally:
+            if writer is not None:
+                writer.close()
+        if not in_order or expected != self.spec.n_runs:
+            raise OutputError(
+                f"--out {self.out}: the part files do not hold every run once "
+                f"(runs 0 to {expected - 1} in order, then run {expected} is missing or repeated)"
+            )
 
 
-def write_table(table: pa.Table, path: Path) -> None:
-    """Write a Parquet file under a temporary name, then move it into place."""
-    _write_atomic(path, lambda p: pq.write_table(table, p))
+Backend = Callable[[Work, bool], Iterator[ChunkResult]]
+"""``backend(work, trajectories)``: runs the chunks of ``work`` (taking them only as it
+has room for them), yields their results as they finish."""
+
+CHECKED_RUNS = 10**5
+"""Sweeps of at most this many runs have every run's scenario checked before the
+first run starts (about 0.14 ms a run); larger ones check each chunk as it is built."""
+
+CHUNK_BYTES = 128 * 2**20
+"""Memory a chunk of runs may take while it runs: a chunk of long runs is cut shorter
+than ``--chunk``."""
+
+BYTES_PER_SAMPLE = 400
+"""Memory per controller sample of a run in a chunk: its kernel arrays and its result
+(measured: ``benchmarks/bench_memory.py``)."""
+
+TRAJECTORY_BYTES = 8 * len(CSV_COLUMNS)
+"""Further bytes per sample when the run's trajectory table is kept (``--trajectories``)."""
 
 
-Backend = Callable[[list[tuple[list[int], list[Scenario]]], bool], Iterator[ChunkResult]]
-"""``backend(work, trajectories)``: runs ``(runs, scenarios)`` chunks, yields their results."""
+def check_runs(spec: SweepSpec) -> None:
+    """Build (and drop) every run's scenario when the sweep has at most :data:`CHECKED_RUNS`.
+
+    Raises
+    ------
+    ScenarioError
+        For the first run whose scenario breaks a rule, naming the run and its values.
+    """
+    if spec.n_runs <= CHECKED_RUNS:
+        for run in range(spec.n_runs):
+            spec.run_scenario(run)
 
 
 def run_sweep(
@@ -227,8 +378,12 @@ def run_sweep(
     backend: Backend | None = None,
     on_start: Callable[[int, int], None] | None = None,
     on_chunk: Callable[[int], None] | None = None,
-) -> pa.Table:
-    """Run every run of ``spec`` not yet in ``out`` and return the whole table.
+) -> SweepFolder:
+    """Run every run of ``spec`` not yet in ``out``, building the runs chunk by chunk.
+
+    Memory stays bounded whatever the number of runs: a chunk's scenarios are built
+    only when the back end takes the chunk, a finished chunk goes to its part file,
+    and what is done is kept as ranges of runs.
 
     Parameters
     ----------
@@ -239,7 +394,7 @@ def run_sweep(
     trajectories : bool
         Keep each run's trajectory.
     chunk : int
-        Runs per chunk.
+        Runs per chunk at most (fewer for long runs, see :func:`lazy_work`).
     backend : callable, optional
         Where chunks run (:data:`Backend`); by default :func:`local_backend` on all cores.
     on_start, on_chunk : callable, optional
@@ -247,26 +402,97 @@ def run_sweep(
 
     Returns
     -------
-    pyarrow.Table
-        One row per run, sorted by run.
+    SweepFolder
+        The folder, every run done (:meth:`SweepFolder.write_runs` joins them).
 
     Raises
     ------
     ScenarioError
-        For a run whose scenario is invalid, before anything is written.
+        For a run whose scenario is invalid: before anything is written when the
+        sweep has at most :data:`CHECKED_RUNS` runs, else when its chunk is built.
     OutputError
         For an unusable folder, before any run.
     """
-    scenarios = spec.scenarios(range(spec.n_runs))
     folder = SweepFolder(Path(out), spec, trajectories)
-    done = folder.done_runs()
-    pending = [r for r in range(spec.n_runs) if r not in done]
+    check_runs(spec)
+    folder.prepare()
+    done = folder.done_runs(repair=True)
     if on_start:
-        on_start(spec.n_runs, spec.n_runs - len(pending))
-    work = [(runs, [scenarios[r] for r in runs]) for runs in chunks(pending, chunk)]
+        on_start(spec.n_runs, sum(len(r) for r in done))
+    work = lazy_work(spec, pending_ranges(done, spec.n_runs), chunk, trajectories)
     backend = backend or functools.partial(local_backend, workers=None)
     for result in backend(work, trajectories):
         folder.write(result)
         if on_chunk:
             on_chunk(len(result.runs))
-    return folder.table()
+    return folder
+
+
+STEP_CORE_S = 70e-9
+"""Core-seconds per RK4 step of a run in a batch: measured 2.06 ms per 60 s run (60 000
+steps) on 2 cores (docs/benchmarks.md)."""
+
+RUN_SERIAL_S = 1.3e-3
+"""Seconds per run outside the parallel loop (its scenario, metrics and rows): measured
+3.37 ms per run of ``heli2dof sweep`` against 2.06 ms in its compiled batch."""
+
+ROW_DISK_BYTES = 160
+"""Disk per run in the part files, and again in ``runs.parquet`` (measured: 154 bytes)."""
+
+TRAJECTORY_DISK_BYTES = 64
+"""Disk per sample of a kept trajectory (measured: 63 bytes)."""
+
+PLAN_RUNS = 16
+"""Runs, spread evenly over the sweep, whose scenarios give the estimate's run length."""
+
+
+@dataclass(frozen=True)
+class SweepPlan:
+    """What a sweep will do, known before its first run.
+
+    Attributes
+    ----------
+    runs, done : int
+        Runs in the sweep, and already in its folder.
+    samples, steps : float
+        Controller samples and RK4 steps of a run (mean over :data:`PLAN_RUNS` runs).
+    disk_bytes : float
+        Disk the remaining runs will take (parts, ``runs.parquet``, trajectories).
+    """
+
+    runs: int
+    done: int
+    samples: float
+    steps: float
+    disk_bytes: float
+
+    @property
+    def pending(self) -> int:
+        """Runs still to do."""
+        return self.runs - self.done
+
+    def seconds(self, cores: int) -> float:
+        """Estimated wall time of the remaining runs on ``cores`` cores (s)."""
+        per_run = self.steps * STEP_CORE_S / max(cores, 1) + RUN_SERIAL_S
+        return self.pending * per_run
+
+
+def plan_sweep(spec: SweepSpec, out: str | Path, trajectories: bool) -> SweepPlan:
+    """Count a sweep's runs and estimate its time and disk, writing nothing.
+
+    Raises
+    ------
+    OutputError
+        When the folder cannot be used for this sweep.
+    ScenarioError
+        When one of the runs looked at is invalid.
+    """
+    folder = SweepFolder(Path(out), spec, trajectories)
+    done = sum(len(r) for r in folder.done_runs())
+    picks = np.unique(np.linspace(0, spec.n_runs - 1, min(spec.n_runs, PLAN_RUNS)).round())
+    scenarios = [spec.run_scenario(int(run)) for run in picks]
+    samples = float(np.mean([s.n_samples for s in scenarios]))
+    steps = float(np.mean([s.n_samples * s.substeps for s in scenarios]))
+    pending = spec.n_runs - done
+    disk = pending * (2 * ROW_DISK_BYTES + (samples * TRAJECTORY_DISK_BYTES if trajectories else 0))
+    return SweepPlan(spec.n_runs, done, samples, steps, disk)

@@ -311,17 +311,18 @@ class SweepSpec:
         """The base scenario with ``values`` set, validated."""
         return parse_scenario(with_values(self.base, values), name=name or self.base_name)
 
+    def run_scenario(self, run: int) -> Scenario:
+        """The validated scenario of run ``run``; a :class:`ScenarioError` names the run."""
+        values = self.run_values(run)
+        try:
+            return self.scenario(values)
+        except ScenarioError as exc:
+            shown = ", ".join(f"{k} = {_fmt(v)}" for k, v in values.items())
+            raise ScenarioError(f"run {run} ({shown}): {exc}") from None
+
     def scenarios(self, runs: Iterable[int]) -> list[Scenario]:
-        """The validated scenarios of ``runs``; a :class:`ScenarioError` names the run."""
-        out = []
-        for run in runs:
-            values = self.run_values(run)
-            try:
-                out.append(self.scenario(values))
-            except ScenarioError as exc:
-                shown = ", ".join(f"{k} = {_fmt(v)}" for k, v in values.items())
-                raise ScenarioError(f"run {run} ({shown}): {exc}") from None
-        return out
+        """The validated scenarios of ``runs`` (see :meth:`run_scenario`)."""
+        return [self.run_scenario(run) for run in runs]
 
 
 def _parse_grid(table: Any) -> tuple[tuple[str, tuple[Any, ...]], ...]:

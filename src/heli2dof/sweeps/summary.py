@@ -9,10 +9,13 @@ diverged, else its run with the largest pitch RMS error.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
 
 from heli2dof.sweeps.spec import SweepSpec
 
@@ -25,17 +28,43 @@ def controller_keys(spec: SweepSpec) -> list[str]:
     return [key for key, _ in spec.grid if key.startswith("controller.")]
 
 
+def summary_columns(spec: SweepSpec) -> list[str]:
+    """The columns of ``runs.parquet`` the summary and the plots use."""
+    return ["run", *spec.varied_keys, "seed", "diverged", "diverged_at_s", PITCH_RMS, YAW_RMS]
+
+
+def read_table(path: str | Path, spec: SweepSpec) -> pa.Table:
+    """The columns of ``runs.parquet`` the summary needs (about 50 bytes a run in memory)."""
+    return pq.read_table(path, columns=summary_columns(spec))
+
+
+def _codes(column: pa.ChunkedArray) -> tuple[np.ndarray, int]:
+    """Each row's value as a small integer (equal values, equal codes), and how many there are."""
+    try:
+        encoded = pc.dictionary_encode(column.combine_chunks())
+    except pa.ArrowNotImplementedError:  # lists (e.g. a grid of LQR weights): by their text
+        labels: dict[str, int] = {}
+        codes = [labels.setdefault(repr(v), len(labels)) for v in column.to_pylist()]
+        return np.array(codes, dtype=np.int64), len(labels)
+    return encoded.indices.to_numpy(zero_copy_only=False).astype(np.int64), len(encoded.dictionary)
+
+
 def settings(table: pa.Table, spec: SweepSpec) -> list[tuple[dict[str, Any], np.ndarray]]:
-    """Each controller setting (key -> value) and the row indices of its runs, in run order."""
+    """Each controller setting (key -> value) and the row indices of its runs, in run order.
+
+    Settings are listed in the order of their first run.
+    """
     keys = controller_keys(spec)
-    columns = [table.column(k).to_pylist() for k in keys]
-    groups: dict[tuple, list[int]] = {}
-    for i, combo in enumerate(zip(*columns, strict=True) if keys else [()] * table.num_rows):
-        groups.setdefault(tuple(map(repr, combo)), []).append(i)
-    return [
-        ({k: table.column(k)[rows[0]].as_py() for k in keys}, np.array(rows))
-        for rows in groups.values()
-    ]
+    code = np.zeros(table.num_rows, dtype=np.int64)
+    for key in keys:
+        codes, n = _codes(table.column(key))
+        code = code * n + codes
+    _, first, inverse = np.unique(code, return_index=True, return_inverse=True)
+    out = []
+    for group in np.argsort(first):
+        rows = np.flatnonzero(inverse == group)
+        out.append(({k: table.column(k)[int(rows[0])].as_py() for k in keys}, rows))
+    return out
 
 
 def is_success(table: pa.Table, spec: SweepSpec) -> np.ndarray:

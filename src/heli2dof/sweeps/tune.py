@@ -17,15 +17,15 @@ are never worse than the base gains.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from heli2dof.metrics import AXES, error_metrics
-from heli2dof.scenario import ScenarioError, parse_scenario, read_toml
+from heli2dof.scenario import Scenario, ScenarioError, parse_scenario, read_toml
 from heli2dof.sweeps.batch import simulate_many
 from heli2dof.sweeps.spec import (
     SweepSpec,
@@ -58,6 +58,13 @@ popsize = 10                   # population = popsize x number of keys (default 
 
 TUNE_KEYS = ("metric", "cost", "seed", "maxiter", "popsize", "bounds")
 COSTS = ("mean", "worst")
+
+MAX_GENERATION_RUNS = 10**6
+"""Runs of one generation at most (candidates x scenarios): each generation's costs are
+kept in memory, and 10^6 runs of 60 s take about 45 minutes on 2 cores."""
+
+BATCH_RUNS = 1000
+"""Runs simulated per batch call while a generation is evaluated (bounds memory)."""
 
 DIVERGED_COST = 1e9
 """Cost of a diverged run: far above any real one (the ITAE of a 60 s run with a
@@ -99,25 +106,49 @@ class TuneSpec:
     seed: int = 0
     maxiter: int = 30
     popsize: int = 10
-    run_values: tuple[Mapping[str, Any], ...] = field(default=(), repr=False)
 
-    def scenarios(self, candidates: np.ndarray) -> list:
-        """The set's scenarios under each candidate (a row of ``candidates``), candidate-major."""
-        out = []
-        for x in candidates:
-            tuned = dict(zip(self.keys, map(float, x), strict=True))
-            out.extend(self.sweep.scenario({**values, **tuned}) for values in self.run_values)
-        return out
+    @property
+    def population(self) -> int:
+        """Candidates per generation: ``popsize`` x number of keys."""
+        return self.popsize * len(self.keys)
 
-    def run_costs(self, candidates: np.ndarray, workers: int | None = None) -> np.ndarray:
-        """The metric of each run of the set under each candidate, shape ``(candidates, runs)``."""
-        results = simulate_many(self.scenarios(candidates), workers=workers)
-        values = []
-        for r in results:
-            value = flatten_keys(r.metrics)[self.metric]
-            ok = not r.diverged and value is not None and np.isfinite(value)
-            values.append(value if ok else DIVERGED_COST)
-        return np.array(values).reshape(len(candidates), len(self.run_values))
+    @property
+    def max_runs(self) -> int:
+        """Runs of a whole tuning at most: every generation, then the tuned and base values
+        (counted as one more generation)."""
+        return (self.maxiter + 2) * self.population * self.sweep.n_runs
+
+    def scenario(self, x: np.ndarray, run: int) -> Scenario:
+        """Scenario ``run`` of the set under candidate ``x``."""
+        tuned = dict(zip(self.keys, map(float, x), strict=True))
+        return self.sweep.scenario({**self.sweep.run_values(run), **tuned})
+
+    def run_costs(
+        self,
+        candidates: np.ndarray,
+        workers: int | None = None,
+        on_batch: Callable[[int], None] | None = None,
+    ) -> np.ndarray:
+        """The metric of each run of the set under each candidate, shape ``(candidates, runs)``.
+
+        The runs go through :func:`~heli2dof.sweeps.batch.simulate_many`
+        :data:`BATCH_RUNS` at a time, each batch built just before it runs;
+        ``on_batch`` is called with each batch's size.
+        """
+        n_set = self.sweep.n_runs
+        values = np.empty(len(candidates) * n_set)
+        for start in range(0, values.size, BATCH_RUNS):
+            batch = [divmod(i, n_set) for i in range(start, min(start + BATCH_RUNS, values.size))]
+            results = simulate_many(
+                [self.scenario(candidates[c], r) for c, r in batch], workers=workers
+            )
+            for i, result in enumerate(results, start):
+                value = flatten_keys(result.metrics)[self.metric]
+                ok = not result.diverged and value is not None and np.isfinite(value)
+                values[i] = value if ok else DIVERGED_COST
+            if on_batch:
+                on_batch(len(batch))
+        return values.reshape(len(candidates), n_set)
 
     def aggregate(self, run_costs: np.ndarray) -> np.ndarray:
         """Each candidate's cost from its runs' costs."""
@@ -173,6 +204,14 @@ def parse_tune(data: Mapping[str, Any], folder: Path) -> TuneSpec:
         keys.append(key)
         bounds.append((lo, hi))
         base.append(float(centre))
+    popsize = count(table.get("popsize", 10), "tune.popsize", 1)
+    per_generation = popsize * len(keys) * sweep.n_runs
+    if per_generation > MAX_GENERATION_RUNS:
+        raise ScenarioError(
+            f"tune.popsize = {popsize} x {len(keys)} keys x {sweep.n_runs} scenarios is "
+            f"{per_generation:.3g} runs per generation; at most {MAX_GENERATION_RUNS:.0e} are "
+            "allowed (lower popsize or the scenario set's grid x samples)"
+        )
     spec = TuneSpec(
         sweep=sweep,
         keys=tuple(keys),
@@ -182,10 +221,11 @@ def parse_tune(data: Mapping[str, Any], folder: Path) -> TuneSpec:
         cost=cost,
         seed=count(table.get("seed", 0), "tune.seed", 0),
         maxiter=count(table.get("maxiter", 30), "tune.maxiter", 1),
-        popsize=count(table.get("popsize", 10), "tune.popsize", 1),
-        run_values=tuple(sweep.run_values(r) for r in range(sweep.n_runs)),
+        popsize=popsize,
     )
-    spec.scenarios(np.array([[lo for lo, _ in bounds], [hi for _, hi in bounds]]))
+    for x in ([lo for lo, _ in bounds], [hi for _, hi in bounds]):
+        for run in range(sweep.n_runs):
+            spec.scenario(np.array(x), run)
     return spec
 
 
@@ -230,7 +270,12 @@ class TuneResult:
         return 1.0 - self.cost / self.base_cost if self.base_cost else 0.0
 
 
-def tune(spec: TuneSpec, workers: int | None = None, on_generation=None) -> TuneResult:
+def tune(
+    spec: TuneSpec,
+    workers: int | None = None,
+    on_generation: Callable[[dict[str, Any]], None] | None = None,
+    on_batch: Callable[[int], None] | None = None,
+) -> TuneResult:
     """Minimise the spec's cost with seeded differential evolution.
 
     Parameters
@@ -241,6 +286,8 @@ def tune(spec: TuneSpec, workers: int | None = None, on_generation=None) -> Tune
         Threads of :func:`~heli2dof.sweeps.batch.simulate_many`.
     on_generation : callable, optional
         Called with each history entry as it is made.
+    on_batch : callable, optional
+        Called with the number of runs of each finished batch (for a progress bar).
     """
     from scipy.optimize import differential_evolution
 
@@ -249,7 +296,7 @@ def tune(spec: TuneSpec, workers: int | None = None, on_generation=None) -> Tune
 
     def cost(x: np.ndarray) -> np.ndarray:
         candidates = np.atleast_2d(x.T)  # scipy passes (keys, candidates)
-        costs = spec.aggregate(spec.run_costs(candidates, workers))
+        costs = spec.aggregate(spec.run_costs(candidates, workers, on_batch))
         i = int(np.argmin(costs))
         if costs[i] < best["cost"]:
             best["cost"], best["x"] = float(costs[i]), candidates[i].copy()
@@ -285,7 +332,7 @@ def tune(spec: TuneSpec, workers: int | None = None, on_generation=None) -> Tune
                 f"tune.bounds: a value within the bounds breaks a scenario rule: {exc.__cause__}"
             ) from None
         raise
-    both = spec.run_costs(np.array([result.x, spec.base]), workers)
+    both = spec.run_costs(np.array([result.x, spec.base]), workers, on_batch)
     tuned_cost, base_cost = spec.aggregate(both)
     return TuneResult(
         values=tuple(map(float, result.x)),
@@ -304,8 +351,8 @@ def report(spec: TuneSpec, result: TuneResult) -> dict[str, Any]:
     return {
         "metric": spec.metric,
         "cost": spec.cost,
-        "scenarios": len(spec.run_values),
-        "scenario_values": [dict(v) for v in spec.run_values],
+        "scenarios": spec.sweep.n_runs,
+        "scenario_values": [spec.sweep.run_values(r) for r in range(spec.sweep.n_runs)],
         "seed": spec.seed,
         "bounds": dict(zip(spec.keys, map(list, spec.bounds), strict=True)),
         "tuned": {
@@ -353,7 +400,7 @@ def summary_lines(spec: TuneSpec, result: TuneResult) -> Sequence[str]:
         f"{k:<{width}}  {b:>10.4g}  {v:>10.4g}"
         for k, b, v in zip(spec.keys, result.base_values, result.values, strict=True)
     ]
-    what = f"{spec.cost} {spec.metric} over {len(spec.run_values)} scenarios"
+    what = f"{spec.cost} {spec.metric} over {spec.sweep.n_runs} scenarios"
     lines.append(
         f"{what}: base {result.base_cost:.6g}, tuned {result.cost:.6g} "
         f"({result.improvement:.1%} lower) after {result.history[-1]['evaluations']} "
