@@ -263,6 +263,13 @@ def _swap_in(stage: Path, out: Path) -> None:
     os.rename(aside, stage)
 
 
+def _remove(stage: Path | None) -> None:
+    """Remove a staging folder (a stop signal waits until it is gone)."""
+    if stage is not None:
+        with _signals_deferred():
+            shutil.rmtree(stage, ignore_errors=True)
+
+
 def _umask() -> int:
     mask = os.umask(0o022)
     os.umask(mask)
@@ -288,9 +295,10 @@ def staged_output(out_dir: str | Path) -> Iterator[Path]:
     prefix = _stage_prefix(out.name)
     remove_stale_stages(parent, prefix)
     with stop_signals():
-        with _signals_deferred():
-            stage = _make_stage(parent, prefix, out)
+        stage = None
         try:
+            with _signals_deferred():
+                stage = _make_stage(parent, prefix, out)
             (stage / MARKER).write_text(_MARKER_TEXT, encoding="utf-8")
             yield stage
             with _signals_deferred():
@@ -300,8 +308,7 @@ def staged_output(out_dir: str | Path) -> Iterator[Path]:
                 except OSError as exc:
                     raise OutputError(f"--out {out}: cannot replace it ({_cause(exc)})") from None
         finally:
-            with _signals_deferred():
-                shutil.rmtree(stage, ignore_errors=True)
+            _remove(stage)
 
 
 @contextlib.contextmanager
@@ -321,15 +328,15 @@ def staged_entries(folder: str | Path) -> Iterator[Path]:
     prefix = f".{_STAGE}-"
     remove_stale_stages(folder, prefix)
     with stop_signals():
-        with _signals_deferred():
-            stage = _make_stage(folder, prefix, folder)
+        stage = None
         try:
+            with _signals_deferred():
+                stage = _make_stage(folder, prefix, folder)
             yield stage
             with _signals_deferred():
                 _replace_entries(stage, folder)
         finally:
-            with _signals_deferred():
-                shutil.rmtree(stage, ignore_errors=True)
+            _remove(stage)
 
 
 def _replace_entries(stage: Path, folder: Path) -> None:
@@ -351,13 +358,14 @@ def _replace_entries(stage: Path, folder: Path) -> None:
             done.append((item, target))
             os.rename(item, target)
     except OSError as exc:
-        for item, target in reversed(done):
+        failed = item.name
+        for moved, target in reversed(done):
             with contextlib.suppress(OSError):
-                if target.exists() and not item.exists():
-                    os.rename(target, item)
-                if (old / item.name).exists():
-                    os.rename(old / item.name, target)
-        raise OutputError(f"--out {folder}: cannot replace {item.name} ({_cause(exc)})") from None
+                if target.exists() and not moved.exists():
+                    os.rename(target, moved)
+                if (old / moved.name).exists():
+                    os.rename(old / moved.name, target)
+        raise OutputError(f"--out {folder}: cannot replace {failed} ({_cause(exc)})") from None
 
 
 def warning(message: str) -> None:

@@ -107,12 +107,15 @@ def lazy_work(
         for run in block:
             scenario = spec.run_scenario(run)
             cost = scenario.n_samples * per_sample
-            if runs and (len(runs) == size or load + cost > CHUNK_BYTES):
+            if runs and load + cost > CHUNK_BYTES:
                 yield runs, scenarios
                 runs, scenarios, load = [], [], 0
             runs.append(run)
             scenarios.append(scenario)
             load += cost
+            if len(runs) == size:
+                yield runs, scenarios
+                runs, scenarios, load = [], [], 0
         if runs:
             yield runs, scenarios
 

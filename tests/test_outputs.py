@@ -1,0 +1,291 @@
+"""All-or-nothing output folders (:mod:`heli2dof.outputs`): the target is always the
+whole old folder or the whole new one, whatever fails and whenever the process is
+stopped, staging folders never outlive a stop signal, and an unusable ``--out`` is
+refused before any work."""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from heli2dof import outputs
+from heli2dof.outputs import MARKER, OutputError, staged_entries, staged_output
+
+OUTPUTS_PY = Path(outputs.__file__)
+
+
+def stages(parent: Path) -> list[Path]:
+    """Staging folders (hidden, ``.NAME.stage-...``) under ``parent``."""
+    return [p for p in parent.iterdir() if ".stage-" in p.name]
+
+
+def listing(folder: Path) -> dict[str, str]:
+    return {p.name: p.read_text() for p in folder.iterdir() if p.is_file()}
+
+
+def make_old(out: Path) -> dict[str, str]:
+    """A folder written earlier by staged_output, with a file the new output lacks."""
+    with staged_output(out) as stage:
+        (stage / "report.html").write_text("old report")
+        (stage / "fig99.png").write_text("old figure")
+    return listing(out)
+
+
+def test_a_new_folder_holds_exactly_what_was_written(tmp_path: Path) -> None:
+    out = tmp_path / "a" / "out"
+    with staged_output(out) as stage:
+        assert stage.parent == out.parent and stage.name.startswith(".out.stage-")
+        (stage / "x.txt").write_text("x")
+    assert sorted(p.name for p in out.iterdir()) == [MARKER, "x.txt"]
+    assert not stages(out.parent)
+    assert oct(out.stat().st_mode & 0o777) == oct(0o777 & ~outputs._umask())
+
+
+def test_an_old_output_is_replaced_whole_not_merged(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    make_old(out)
+    with staged_output(out) as stage:
+        (stage / "report.html").write_text("new report")
+    assert listing(out) == {MARKER: outputs._MARKER_TEXT, "report.html": "new report"}
+    assert not stages(tmp_path)
+
+
+def test_a_failure_inside_leaves_the_old_folder_and_no_stage(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    old = make_old(out)
+    with pytest.raises(RuntimeError), staged_output(out) as stage:
+        (stage / "report.html").write_text("half")
+        raise RuntimeError("the computation failed")
+    assert listing(out) == old and not stages(tmp_path)
+
+
+@pytest.mark.parametrize("exchange", [True, False], ids=["renameat2", "two renames"])
+def test_a_failed_swap_leaves_the_old_folder_whole(tmp_path: Path, monkeypatch, exchange) -> None:
+    """The issue's case: a final replacement that fails partway must not mix old and new."""
+    out = tmp_path / "out"
+    old = make_old(out)
+    real_rename = os.rename
+
+    def failing_exchange(a, b):
+        raise OSError(28, "No space left on device")
+
+    def failing_second_rename(a, b):
+        is_stage = Path(a).name.startswith(".out.stage-") and not Path(a).name.endswith("-old")
+        if is_stage and Path(b) == out:  # the new folder moving in
+            raise OSError(28, "No space left on device")
+        real_rename(a, b)
+
+    if exchange:
+        monkeypatch.setattr(outputs, "_exchange", failing_exchange)
+    else:
+        monkeypatch.setattr(outputs, "_exchange", lambda a, b: False)
+        monkeypatch.setattr(os, "rename", failing_second_rename)
+    with pytest.raises(OutputError, match="cannot replace it .No space left on device"):
+        with staged_output(out) as stage:
+            (stage / "report.html").write_text("new report")
+    assert listing(out) == old and not stages(tmp_path)
+
+
+def test_without_renameat2_the_two_renames_replace_it_whole(tmp_path: Path, monkeypatch) -> None:
+    out = tmp_path / "out"
+    make_old(out)
+    monkeypatch.setattr(outputs, "_exchange", lambda a, b: False)
+    with staged_output(out) as stage:
+        (stage / "new.txt").write_text("new")
+    assert listing(out) == {MARKER: outputs._MARKER_TEXT, "new.txt": "new"}
+    assert not stages(tmp_path)
+
+
+def test_the_exchange_is_one_atomic_swap(tmp_path: Path) -> None:
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir()
+    b.mkdir()
+    (a / "in_a").write_text("")
+    if not outputs._exchange(a, b):
+        pytest.skip("renameat2(RENAME_EXCHANGE) is not available here")
+    assert [p.name for p in b.iterdir()] == ["in_a"] and not list(a.iterdir())
+
+
+def body_must_not_run() -> None:
+    raise AssertionError("the command computed before its --out was checked")
+
+
+@pytest.mark.parametrize(
+    "arrange, out_name, message",
+    [
+        (lambda d: (d / "f").write_text("x"), "f/sub/out", "is a file, not a folder"),
+        (lambda d: (d / "f").write_text("x"), "f", "exists and is not a folder"),
+        (lambda d: (d / "o").mkdir() or (d / "o" / "mine.txt").write_text("x"), "o", "mine.txt"),
+        (lambda d: (d / "real").mkdir() or (d / "o").symlink_to(d / "real"), "o", "symbolic"),
+    ],
+    ids=["parent is a file", "a file", "foreign folder", "symlink"],
+)
+def test_an_unusable_out_is_refused_before_any_work(tmp_path, arrange, out_name, message) -> None:
+    arrange(tmp_path)
+    before = sorted(p.name for p in tmp_path.rglob("*"))
+    with pytest.raises(OutputError, match=message) as info:
+        with staged_output(tmp_path / out_name):
+            body_must_not_run()
+    assert "File exists" not in str(info.value) and "\n" not in str(info.value)
+    assert sorted(p.name for p in tmp_path.rglob("*")) == before
+
+
+@pytest.mark.parametrize("name", ["", ".", ".."])
+def test_out_naming_no_folder_is_refused(name: str) -> None:
+    with pytest.raises(OutputError, match="give the name of a folder"):
+        with staged_output(name):
+            body_must_not_run()
+
+
+def test_an_unwritable_old_output_is_refused_before_any_work(tmp_path: Path, monkeypatch) -> None:
+    out = tmp_path / "out"
+    make_old(out)
+    (out / "runs").mkdir()
+    locked = out / "runs"
+    if os.geteuid() == 0:  # root may write anywhere: let access(2) say no, as for a user
+        real = os.access
+        monkeypatch.setattr(os, "access", lambda p, m: Path(p) != locked and real(p, m))
+    else:
+        locked.chmod(0o555)
+    try:
+        with pytest.raises(OutputError, match=r"cannot write there \(runs\)"):
+            with staged_output(out):
+                body_must_not_run()
+    finally:
+        locked.chmod(0o755)
+    assert not stages(tmp_path)
+
+
+def test_a_stage_left_by_a_killed_process_is_removed(tmp_path: Path) -> None:
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        text=True,
+        capture_output=True,
+        check=True,
+    )
+    stale = tmp_path / f".out.stage-{dead.stdout.strip()}-deadbeef"
+    stale.mkdir()
+    (stale / "big.bin").write_bytes(b"0" * 1000)
+    alive = tmp_path / f".out.stage-{os.getppid()}-cafecafe"  # a live process's: kept
+    alive.mkdir()
+    with staged_output(tmp_path / "out") as stage:
+        (stage / "x").write_text("")
+    assert stages(tmp_path) == [alive]
+
+
+def test_entries_are_replaced_together_and_others_kept(tmp_path: Path) -> None:
+    folder = tmp_path / "sweep"
+    folder.mkdir()
+    for name in ("runs.parquet", "summary.md", "part.keep"):
+        (folder / name).write_text(f"old {name}")
+    with staged_entries(folder) as stage:
+        (stage / "runs.parquet").write_text("new runs")
+        (stage / "summary.md").write_text("new summary")
+        (stage / "plots").mkdir()
+    assert listing(folder) == {
+        "runs.parquet": "new runs",
+        "summary.md": "new summary",
+        "part.keep": "old part.keep",
+    }
+    assert (folder / "plots").is_dir() and not stages(folder)
+
+
+def test_a_failed_entry_puts_every_old_entry_back(tmp_path: Path, monkeypatch) -> None:
+    folder = tmp_path / "sweep"
+    folder.mkdir()
+    for name in ("a.md", "b.md", "c.md"):
+        (folder / name).write_text(f"old {name}")
+    real_rename = os.rename
+
+    def fail_on_c(src, dst):
+        if Path(dst) == folder / "c.md" and ".stage-" in str(src) and "old" not in str(src):
+            raise OSError(5, "Input/output error")
+        real_rename(src, dst)
+
+    monkeypatch.setattr(os, "rename", fail_on_c)
+    with pytest.raises(OutputError, match="cannot replace c.md"):
+        with staged_entries(folder) as stage:
+            for name in ("a.md", "b.md", "c.md"):
+                (stage / name).write_text(f"new {name}")
+    assert listing(folder) == {n: f"old {n}" for n in ("a.md", "b.md", "c.md")}
+    assert not stages(folder)
+
+
+# --------------------------------------------------------------------------- stop signals
+
+CHILD = """
+import importlib.util, sys, time
+spec = importlib.util.spec_from_file_location("outputs", {path!r})
+outputs = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(outputs)
+from pathlib import Path
+out, files, generation = Path(sys.argv[1]), int(sys.argv[2]), 0
+try:
+    while True:
+        generation += 1
+        with outputs.staged_output(out) as stage:
+            for i in range(files):
+                (stage / f"f{{i:03d}}.txt").write_text(f"{{generation}}\\n" * 200)
+            print(generation, flush=True)
+except KeyboardInterrupt as exc:
+    sys.exit(128 + getattr(exc, "signum", 2))
+"""
+
+
+def check_whole(out: Path, files: int) -> None:
+    """``out`` is absent or one generation's complete folder."""
+    if not out.exists():
+        return
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted([MARKER, *(f"f{i:03d}.txt" for i in range(files))])
+    contents = {(out / n).read_text() for n in names if n != MARKER}
+    assert len(contents) == 1 and len(next(iter(contents)).splitlines()) == 200
+
+
+@pytest.mark.parametrize("signum", outputs.STOP_SIGNALS, ids=lambda s: signal.Signals(s).name)
+def test_a_stop_signal_removes_the_stage_and_exits_with_its_code(tmp_path, signum) -> None:
+    out = tmp_path / "out"
+    child = subprocess.Popen(
+        [sys.executable, "-c", CHILD.format(path=str(OUTPUTS_PY)), str(out), "20"],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    assert child.stdout.readline().strip() == "1"
+    child.send_signal(signum)
+    assert child.wait(timeout=30) == 128 + signum
+    assert not stages(tmp_path)
+    check_whole(out, 20)
+
+
+def test_killed_at_random_moments_the_target_is_always_whole(tmp_path: Path) -> None:
+    """Seeded: a writer replacing a 40-file folder in a loop is stopped at random times by
+    SIGTERM, SIGINT, SIGHUP or SIGKILL; the folder is never mixed or half-written, a stop
+    signal never leaves a stage, and a stage SIGKILL left is removed by the next writer."""
+    rng = random.Random(8)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-c", CHILD.format(path=str(OUTPUTS_PY)), str(out), "40"]
+    for _ in range(12):
+        signum = rng.choice([*outputs.STOP_SIGNALS, signal.SIGKILL])
+        child = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+        if out.exists():  # let it start, then stop it anywhere in its loop
+            assert child.stdout.readline()
+        time.sleep(rng.uniform(0.0, 0.15))
+        child.send_signal(signum)
+        code = child.wait(timeout=30)
+        assert code in (128 + signum, -signum)
+        check_whole(out, 40)
+        if signum != signal.SIGKILL:
+            assert not stages(tmp_path)
+    child = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+    assert child.stdout.readline()
+    child.terminate()
+    child.wait(timeout=30)
+    assert not stages(tmp_path)
+    check_whole(out, 40)
