@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -289,3 +290,120 @@ def test_killed_at_random_moments_the_target_is_always_whole(tmp_path: Path) -> 
     child.wait(timeout=30)
     assert not stages(tmp_path)
     check_whole(out, 40)
+
+
+# --------------------------------------------------------------------------- the commands
+
+COMMAND_SIGNALS = [*outputs.STOP_SIGNALS, signal.SIGKILL]
+
+
+def heli_killed(args: list[str], after_s: float, signum: int) -> int:
+    """Start ``heli2dof ARGS``, send ``signum`` after ``after_s``; returns its process id.
+
+    Whatever the moment, the command prints no traceback, except for a Ctrl-C that
+    lands while Python is still importing the package, before ``main`` runs.
+    """
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "heli2dof", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        proc.wait(timeout=after_s)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signum)
+    proc.wait(timeout=120)
+    err = proc.stderr.read()
+    assert "Traceback" not in err or (signum == signal.SIGINT and "import" in err), err
+    return proc.pid
+
+
+def own_stages(parent: Path, pid: int) -> list[Path]:
+    """Staging folders of the process ``pid``."""
+    return [p for p in stages(parent) if f".stage-{pid}-" in p.name]
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    """Every file under ``folder`` (relative path -> bytes), figures excepted."""
+    return {
+        str(p.relative_to(folder)): p.read_bytes()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file() and p.suffix not in (".png", ".svg")
+    } | {str(p.relative_to(folder)): b"figure" for p in folder.rglob("*.png")}
+
+
+def test_run_killed_at_random_moments_leaves_the_old_or_the_new_output(tmp_path: Path) -> None:
+    rng = random.Random(81)
+    (tmp_path / "a.toml").write_text("duration_s = 1.0\n")
+    (tmp_path / "b.toml").write_text("duration_s = 2.0\n")
+    from heli2dof.cli import main
+
+    for name in ("a", "b"):
+        assert main(["run", str(tmp_path / f"{name}.toml"), "--out", str(tmp_path / name)]) == 0
+    old, new = snapshot(tmp_path / "a"), snapshot(tmp_path / "b")
+    out = tmp_path / "out"
+    for _ in range(4):
+        if out.exists():
+            shutil.rmtree(out)
+        shutil.copytree(tmp_path / "a", out)
+        signum = rng.choice(COMMAND_SIGNALS)
+        heli_killed(
+            ["run", str(tmp_path / "b.toml"), "--out", str(out)], rng.uniform(0.2, 2.5), signum
+        )
+        assert snapshot(out) in (old, new)
+        if signum != signal.SIGKILL:
+            assert not stages(tmp_path)
+
+
+def test_paper_killed_at_random_moments_leaves_the_old_or_the_new_output(tmp_path: Path) -> None:
+    rng = random.Random(82)
+    out = tmp_path / "out"
+    seen = []
+    for i in range(3):
+        if i < 2:
+            if out.exists():
+                shutil.rmtree(out)
+            make_old(out)
+            old = snapshot(out)
+            signum, after = rng.choice(COMMAND_SIGNALS), rng.uniform(0.5, 3.0)
+        else:  # the last one finishes: the new output to compare with
+            signum, after = signal.SIGTERM, 120.0
+        pid = heli_killed(["paper", "--quick", "--out", str(out)], after, signum)
+        seen.append(snapshot(out))
+        if signum != signal.SIGKILL:
+            assert not own_stages(tmp_path, pid)
+    whole = seen[-1]
+    assert "report.html" in whole and "fig99.png" not in whole and not stages(tmp_path)
+    for got in seen[:-1]:
+        assert got == old or set(got) == set(whole)
+
+
+def test_sweep_killed_at_random_moments_resumes_to_the_whole_table(tmp_path: Path) -> None:
+    import pyarrow.parquet as pq
+
+    from heli2dof.cli import main
+
+    rng = random.Random(83)
+    (tmp_path / "base.toml").write_text("duration_s = 20.0\n")
+    masses = ", ".join(f"{m:.3f}" for m in [1.0 + 0.05 * i for i in range(30)])
+    (tmp_path / "s.toml").write_text(f'base = "base.toml"\n[grid]\n"plant.mass_kg" = [{masses}]\n')
+    args = ["sweep", str(tmp_path / "s.toml"), "--quiet", "--chunk", "3", "--workers", "1"]
+    out = tmp_path / "out"
+    for _ in range(4):
+        signum = rng.choice(COMMAND_SIGNALS)
+        pid = heli_killed([*args, "--out", str(out)], rng.uniform(0.3, 3.0), signum)
+        for part in (out / "parts").glob("*.parquet"):
+            assert pq.read_table(part).num_rows == 3  # never half-written
+        summaries = {(out / n).exists() for n in ("runs.parquet", "summary.md", "plots")}
+        assert len(summaries) == 1  # all three, or none yet
+        if (out / "runs.parquet").exists():
+            assert pq.read_table(out / "runs.parquet").num_rows == 30
+        if signum != signal.SIGKILL:
+            assert not own_stages(out, pid)
+    assert main([*args, "--out", str(out)]) == 0
+    assert main([*args, "--out", str(tmp_path / "whole")]) == 0
+    assert pq.read_table(out / "runs.parquet").equals(
+        pq.read_table(tmp_path / "whole" / "runs.parquet")
+    )
+    assert not stages(out)

@@ -16,6 +16,7 @@ import signal
 import sys
 from collections.abc import Sequence
 
+from heli2dof.outputs import OutputError
 from heli2dof.scenario import ScenarioError
 
 COMMAND_MODULES: tuple[str, ...] = (
@@ -139,8 +140,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit code."""
-    from heli2dof.outputs import OutputError
-
     try:
         args = build_parser().parse_args(argv)
         return args.handler(args)
