@@ -20,6 +20,7 @@ from heli2dof.outputs import OutputError
 from heli2dof.scenario import ScenarioError
 
 COMMAND_MODULES: tuple[str, ...] = (
+    "heli2dof.controllers.cli",
     "heli2dof.boards.cli",
     "heli2dof.sweeps.cli",
     "heli2dof.experiments.paper",
