@@ -235,6 +235,8 @@ try:
             for i in range(files):
                 (stage / f"f{{i:03d}}.txt").write_text(f"{{generation}}\\n" * 200)
             print(generation, flush=True)
+            if len(sys.argv) > 3:  # hold: wait inside, for a signal
+                time.sleep(60)
 except KeyboardInterrupt as exc:
     sys.exit(128 + getattr(exc, "signum", 2))
 """
@@ -254,15 +256,14 @@ def check_whole(out: Path, files: int) -> None:
 def test_a_stop_signal_removes_the_stage_and_exits_with_its_code(tmp_path, signum) -> None:
     out = tmp_path / "out"
     child = subprocess.Popen(
-        [sys.executable, "-c", CHILD.format(path=str(OUTPUTS_PY)), str(out), "20"],
+        [sys.executable, "-c", CHILD.format(path=str(OUTPUTS_PY)), str(out), "20", "hold"],
         stdout=subprocess.PIPE,
         text=True,
     )
     assert child.stdout.readline().strip() == "1"
     child.send_signal(signum)
     assert child.wait(timeout=30) == 128 + signum
-    assert not stages(tmp_path)
-    check_whole(out, 20)
+    assert not stages(tmp_path) and not out.exists()  # stopped before its first swap
 
 
 def test_killed_at_random_moments_the_target_is_always_whole(tmp_path: Path) -> None:
