@@ -326,7 +326,7 @@ batch.run_batch = timing("kernel", batch.run_batch)
 SimulationResult.from_kernel = timing("results", SimulationResult.from_kernel)
 SimulationResult.metrics = property(timing("metrics", SimulationResult.metrics.fget))
 runner.SweepFolder.write = timing("part_files", runner.SweepFolder.write)
-runner.SweepFolder.table = timing("joining_parts", runner.SweepFolder.table)
+runner.SweepFolder.write_runs = timing("joining_parts", runner.SweepFolder.write_runs)
 plots.plot_sweep = timing("plots", plots.plot_sweep)
 
 t0 = time.perf_counter()
