@@ -408,3 +408,75 @@ def test_sweep_killed_at_random_moments_resumes_to_the_whole_table(tmp_path: Pat
         pq.read_table(tmp_path / "whole" / "runs.parquet")
     )
     assert not stages(out)
+
+
+# --------------------------------------------------------------------------- --out checked first
+
+TUNE_FILE = """\
+base = "fig06_ibs_square"
+[grid]
+"plant.mass_kg" = [1.2]
+[tune]
+maxiter = 1
+popsize = 1
+[tune.bounds]
+"controller.backstepping.c1" = [1.0, 30.0]
+"""
+
+
+def command(name: str, folder: Path, out: Path) -> list[str]:
+    (folder / "s.toml").write_text("duration_s = 1.0\n")
+    (folder / "t.toml").write_text(TUNE_FILE)
+    (folder / "w.toml").write_text('base = "s.toml"\n[grid]\n"plant.mass_kg" = [1.2, 1.4]\n')
+    return {
+        "run": ["run", str(folder / "s.toml")],
+        "paper": ["paper", "--quick"],
+        "tune": ["tune", str(folder / "t.toml")],
+        "sweep": ["sweep", str(folder / "w.toml")],
+    }[name] + ["--out", str(out)]
+
+
+def no_simulation(*args, **kwargs):
+    raise AssertionError("simulated before --out was checked")
+
+
+@pytest.fixture
+def forbid_simulating(monkeypatch):
+    import heli2dof.engine
+    import heli2dof.experiments.paper
+    import heli2dof.sweeps.batch
+
+    for module in (heli2dof.engine, heli2dof.experiments.paper, heli2dof.sweeps.batch):
+        monkeypatch.setattr(module, "simulate", no_simulation)
+    monkeypatch.setattr(heli2dof.sweeps.batch, "run_batch", no_simulation)
+
+
+@pytest.mark.parametrize("name", ["run", "paper", "tune", "sweep"])
+def test_a_parent_that_is_a_file_is_named_before_any_work(
+    tmp_path: Path, capsys, forbid_simulating, name: str
+) -> None:
+    from heli2dof.cli import main
+
+    (tmp_path / "file").write_text("keep")
+    out = tmp_path / "file" / "out"
+    assert main(command(name, tmp_path, out)) == 2
+    err = capsys.readouterr().err
+    assert err == f"error: --out {out}: {tmp_path / 'file'} is a file, not a folder\n"
+    assert (tmp_path / "file").read_text() == "keep"
+
+
+@pytest.mark.parametrize("name", ["run", "paper", "tune"])
+def test_an_unwritable_output_is_refused_before_any_work(
+    tmp_path: Path, capsys, monkeypatch, forbid_simulating, name: str
+) -> None:
+    """The issue's case: an unwritable existing output was found after the computation."""
+    from heli2dof.cli import main
+
+    out = tmp_path / "out"
+    make_old(out)
+    real = os.access
+    monkeypatch.setattr(os, "access", lambda p, m: Path(p) != out and real(p, m))
+    assert main(command(name, tmp_path, out)) == 2
+    err = capsys.readouterr().err
+    assert err == f"error: --out {out}: cannot write there (permission denied)\n"
+    assert not stages(tmp_path)

@@ -38,7 +38,7 @@ from heli2dof.experiments.export import (
 )
 from heli2dof.experiments.report import FigureSection, findings, write_report
 from heli2dof.jit import say_if_compiling
-from heli2dof.outputs import staged_output
+from heli2dof.outputs import check_target, staged_output
 from heli2dof.scenario import Scenario, load_scenario, parse_scenario, read_toml
 from heli2dof.sweeps.spec import with_values
 
@@ -248,6 +248,7 @@ def reproduce(
 
 def _cmd_paper(args: argparse.Namespace) -> int:
     start = time.perf_counter()
+    check_target(args.out)  # before the progress bar: an unusable --out is one line
     console = Console(stderr=True)
     columns = (
         TextColumn("{task.description:<34}"),
