@@ -375,3 +375,42 @@ def test_a_huge_grid_is_read_without_building_its_runs(tmp_path: Path, monkeypat
         "plant.mass_kg": 2.5,
         "controller.adaptation.gamma": 20.0,
     }
+
+
+def test_a_part_that_cannot_be_written_is_one_line_and_resumable(
+    tmp_path: Path, capsys, monkeypatch
+) -> None:
+    path = write(tmp_path, SMALL)
+    out = tmp_path / "out"
+    real = pq.write_table
+    written = []
+
+    def disk_full_at_the_third(table, where, *args, **kwargs):
+        if "part-" in str(where) and len(written) == 2:
+            raise OSError(28, "No space left on device")
+        written.append(where)
+        real(table, where, *args, **kwargs)
+
+    monkeypatch.setattr(pq, "write_table", disk_full_at_the_third)
+    assert sweep(path, out, "--chunk", "2") == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cannot write part-0000004.parquet (No space left" in err
+    assert sorted(p.name for p in (out / "parts").iterdir()) == [
+        "part-0000000.parquet",
+        "part-0000002.parquet",
+    ]  # no temporary file left; the same command resumes
+    monkeypatch.setattr(pq, "write_table", real)
+    assert sweep(path, out, "--chunk", "2") == 0
+    assert "(4 already done)" in capsys.readouterr().out
+
+
+def test_temporary_files_of_a_killed_sweep_are_removed_on_resume(tmp_path: Path) -> None:
+    path = write(tmp_path, SMALL)
+    out = tmp_path / "out"
+    with pytest.raises(Stop):
+        run_sweep(load_sweep(path), out, chunk=2, backend=stopping_backend(1, simulate=True))
+    stale = out / "parts" / ".part-0000002.parquet.99999.tmp"
+    stale.write_bytes(b"half a part")
+    assert sweep(path, out) == 0
+    assert not stale.exists()
+    assert pq.read_table(out / "runs.parquet").num_rows == 6

@@ -480,3 +480,38 @@ def test_an_unwritable_output_is_refused_before_any_work(
     err = capsys.readouterr().err
     assert err == f"error: --out {out}: cannot write there (permission denied)\n"
     assert not stages(tmp_path)
+
+
+def test_an_entry_of_the_other_kind_is_refused_and_nothing_moves(tmp_path: Path) -> None:
+    folder = tmp_path / "sweep"
+    (folder / "plots").mkdir(parents=True)
+    (folder / "summary.md").write_text("old")
+    with pytest.raises(OutputError, match="plots is already there as a folder"):
+        with staged_entries(folder) as stage:
+            (stage / "summary.md").write_text("new")
+            (stage / "plots").write_text("a file where a folder is")
+    assert (folder / "summary.md").read_text() == "old" and (folder / "plots").is_dir()
+    assert not stages(folder)
+
+
+def test_compiling_is_announced_only_when_the_cache_lacks_the_code(
+    tmp_path: Path, capsys, monkeypatch
+) -> None:
+    from types import SimpleNamespace
+
+    from heli2dof import jit
+
+    def fake(index: Path):
+        return SimpleNamespace(
+            _cache=SimpleNamespace(_cache_file=SimpleNamespace(_index_path=index))
+        )
+
+    (tmp_path / "there.nbi").write_text("")
+    assert jit.is_cached(fake(tmp_path / "there.nbi"))
+    assert not jit.is_cached(fake(tmp_path / "missing.nbi"))
+    assert jit.is_cached(lambda: None)  # not a cached numba function
+    monkeypatch.setattr(jit, "is_cached", lambda f: f is not None)
+    jit.say_if_compiling(None)
+    assert capsys.readouterr().err.startswith("compiling the simulator")
+    jit.say_if_compiling()
+    assert capsys.readouterr().err == ""
