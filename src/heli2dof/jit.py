@@ -128,10 +128,10 @@ def say_if_compiling(*functions: Callable) -> None:
 
     That happens once after heli2dof is installed or changed, and takes a few seconds.
     """
-    from heli2dof.engine.kernel import run_closed_loop
+    from heli2dof.engine.kernel import run_samples
     from heli2dof.sweeps.batch import run_batch
 
-    if not all(map(is_cached, (run_closed_loop, run_batch, *functions))):
+    if not all(map(is_cached, (run_samples, run_batch, *functions))):
         print(
             "compiling the simulator (once after installing or changing heli2dof; "
             "a few seconds)...",
