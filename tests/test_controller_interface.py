@@ -224,3 +224,27 @@ def test_the_worked_example_of_the_docs_runs(tmp_path: Path) -> None:
     (tmp_path / "pd.toml").write_text(pd, encoding="utf-8")
     result = simulate(load_scenario(tmp_path / "pd.toml"))
     assert not result.diverged and set(result.signals) == {"integral"}
+
+
+def test_compiled_law_returning_nan_is_one_error_naming_it() -> None:
+    scenario = user_scenario({"at_s": 0.5}, cls="my_compiled.py:CompiledBroken")
+    with pytest.raises(
+        ControllerError, match=r"CompiledBroken: step at t = 0.5 s returned non-fin"
+    ):
+        simulate(scenario)
+    loop = ClosedLoop(scenario)
+    with pytest.raises(ControllerError):
+        loop.run()
+    assert loop.k == 50  # stopped before holding the bad sample's voltage
+
+
+def test_compiled_law_functions_must_have_the_abi_signature() -> None:
+    from heli2dof.controllers.compiled import CompiledLaw
+    from heli2dof.engine.loop import compiled_law_of
+
+    class Plain:
+        def compiled_law(self):
+            return CompiledLaw(lambda *a: (0.0, 0.0), np.zeros(1))
+
+    with pytest.raises(ControllerError, match="law_step"):
+        compiled_law_of(Plain(), "Plain")

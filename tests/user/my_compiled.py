@@ -63,3 +63,21 @@ class CompiledBackstepping:
 
     def compiled_law(self) -> CompiledLaw:
         return CompiledLaw(step, self.params, np.zeros(4), applied, ("chi_pitch",))
+
+
+@law_step
+def nan_step(t_s, y, ref, params, state, signals):
+    return (math.nan if t_s >= params[0] else 0.0), 0.0
+
+
+class CompiledBroken:
+    """Returns a NaN pitch voltage from ``at_s`` on."""
+
+    def __init__(self, at_s: float = 0.5) -> None:
+        self.at_s = at_s
+
+    def reset(self, context) -> None:
+        pass
+
+    def compiled_law(self) -> CompiledLaw:
+        return CompiledLaw(nan_step, np.array([self.at_s]))
