@@ -248,3 +248,21 @@ def test_compiled_law_functions_must_have_the_abi_signature() -> None:
 
     with pytest.raises(ControllerError, match="law_step"):
         compiled_law_of(Plain(), "Plain")
+
+
+def test_entry_point_names_resolve_and_are_listed(monkeypatch, capsys) -> None:
+    """A package's entry point in the group heli2dof.controllers is a registered name."""
+    from importlib.metadata import EntryPoint
+
+    from heli2dof.cli import main
+    from heli2dof.controllers import registry
+
+    ep = EntryPoint("json_decoder", "json:JSONDecoder", registry.ENTRY_POINT_GROUP)
+    monkeypatch.setattr(registry, "_entry_points", lambda: {"json_decoder": ep})
+    import json
+
+    assert registry.resolve("json_decoder") is json.JSONDecoder
+    assert "json_decoder" in registry.registered_names()
+    assert main(["controllers"]) == 0
+    out = capsys.readouterr().out
+    assert "json_decoder" in out and "Simple JSON" in out  # its docstring's first line
