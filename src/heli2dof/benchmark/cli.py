@@ -36,7 +36,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     )
     from heli2dof.benchmark.scores import leaderboard, test_table
     from heli2dof.cli import UsageError
-    from heli2dof.outputs import staged_output
+    from heli2dof.outputs import staged_entries, stop_signals
     from heli2dof.sweeps.batch import default_workers
     from heli2dof.sweeps.cli import _progress
     from heli2dof.sweeps.dask_backend import DaskError, require_distributed
@@ -57,7 +57,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         backend = local_backend(args.workers or default_workers())
     store = RunStore(args.out, plan_digest(battery, controllers, __version__), len(jobs))
     counts = {}
-    with _progress(not args.quiet) as (start, advance):
+    with stop_signals(), _progress(not args.quiet) as (start, advance):
 
         def on_start(total: int, done: int) -> None:
             counts["done"] = done
@@ -76,7 +76,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
             traj = store.trajectory(job.run)
             if traj is not None:
                 trajectories.setdefault(job.test, {})[job.controller] = traj
-    with staged_output(args.out) as stage:
+    with staged_entries(args.out) as stage:
         write_outputs(stage, battery, __version__, args.seed, rows, tests, board, trajectories)
     elapsed = time.perf_counter() - t0
     print(

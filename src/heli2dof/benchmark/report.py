@@ -13,11 +13,11 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.parquet as pq
 
 from heli2dof.benchmark.battery import Battery
 from heli2dof.benchmark.scores import METRIC_COLUMNS
 from heli2dof.experiments.report import _img, _table
-from heli2dof.sweeps.runner import write_table
 
 LEADERBOARD_COLUMNS = (
     "rank",
@@ -179,7 +179,7 @@ def write_outputs(
         leaderboard_markdown(board, battery, version, seed), encoding="utf-8"
     )
     write_csv(stage / "tests.csv", TEST_COLUMNS, tests_table, extra)
-    write_table(results_table(rows, battery, version), stage / "results.parquet")
+    pq.write_table(results_table(rows, battery, version), stage / "results.parquet")
     figures = stage / "figures"
     figures.mkdir()
     footer = f"{battery.label}, heli2dof {version}, seed {seed}"

@@ -27,9 +27,9 @@ import pyarrow.parquet as pq
 
 from heli2dof.benchmark.battery import Battery, merged, nominal_belief
 from heli2dof.benchmark.scores import failed_row, run_row
-from heli2dof.outputs import OutputError
+from heli2dof.outputs import OutputError, check_path
 from heli2dof.scenario import Scenario, ScenarioError, parse_scenario, read_toml
-from heli2dof.sweeps.runner import write_table
+from heli2dof.sweeps.runner import _write_atomic
 from heli2dof.sweeps.spec import with_values
 
 RUNS = "runs"
@@ -311,10 +311,11 @@ class RunStore:
     """
 
     def __init__(self, out: Path, digest: str, n_runs: int) -> None:
-        self.folder = Path(out) / RUNS
+        out = check_path(out)
+        self.folder = out / RUNS
         manifest = self.folder / MANIFEST
-        if Path(out).exists() and not Path(out).is_dir():
-            raise OutputError(f"--out {out} exists and is not a folder")
+        if not manifest.exists() and out.is_dir() and any(out.iterdir()):
+            raise OutputError(f"--out {out} is not empty and holds no benchmark")
         if manifest.exists():
             try:
                 old = json.loads(manifest.read_text(encoding="utf-8"))
@@ -350,12 +351,13 @@ class RunStore:
         """Write a finished chunk: its trajectories, then its part file (the commit)."""
         for o in outcomes:
             if o.trajectory is not None:
-                write_table(
-                    pa.table(o.trajectory), self.folder / TRAJECTORIES / f"run-{o.run:06d}.parquet"
-                )
+                traj = pa.table(o.trajectory)
+                path = self.folder / TRAJECTORIES / f"run-{o.run:06d}.parquet"
+                _write_atomic(path, lambda p, t=traj: pq.write_table(t, p))
         rows = [{"run": o.run, **o.row} for o in outcomes]
         table = pa.Table.from_pylist(rows, schema=_row_schema())
-        write_table(table, self.folder / f"part-{min(o.run for o in outcomes):07d}.parquet")
+        part = self.folder / f"part-{min(o.run for o in outcomes):07d}.parquet"
+        _write_atomic(part, lambda p: pq.write_table(table, p))
 
     def rows(self) -> dict[int, dict[str, Any]]:
         """Every stored row, by run."""
