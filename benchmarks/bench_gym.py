@@ -11,8 +11,11 @@
    included) and unwrapped.
 
 Blocks are timed separately; the table gives the best block (the machine's
-speed) and the median block (what a shared machine gave). The load average is
-printed with them.
+speed) and the median block (what a shared machine gave), in wall-clock time, and
+for the vector environment also per second of this process's CPU time (all its
+threads): on a shared machine the wall clock also counts the time the threads
+waited for a core, the CPU time only the work. ``steps per CPU-second x cores`` is
+what the machine does with its cores to itself. The load average is printed.
 
 Run: ``python benchmarks/bench_gym.py [--no-docs]``.
 """
@@ -39,8 +42,9 @@ RANDOMIZE = {
 }
 
 
-def vector_rate(n_envs: int, blocks: int, steps: int, randomize=None) -> tuple[float, float]:
-    """Best and median environment steps per second over ``blocks`` blocks of ``steps``."""
+def vector_rate(n_envs: int, blocks: int, steps: int, randomize=None) -> tuple[float, ...]:
+    """Best and median environment steps per wall-clock second, and best and median per
+    CPU-second, over ``blocks`` blocks of ``steps``."""
     env = gymnasium.make_vec(
         "heli2dof/Heli2DOF-v0",
         num_envs=n_envs,
@@ -51,16 +55,17 @@ def vector_rate(n_envs: int, blocks: int, steps: int, randomize=None) -> tuple[f
     actions = np.random.default_rng(0).uniform(-0.3, 0.3, (steps, n_envs, 2))
     actions[:, :, 0] += 0.55  # about hover: most episodes run to truncation
     env.step(actions[0])
-    rates, ends = [], 0
+    rates, cpu_rates, ends = [], [], 0
     for _ in range(blocks):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         for a in actions:
             _, _, terminated, truncated, _ = env.step(a)
             ends += int(terminated.sum() + truncated.sum())
         rates.append(n_envs * steps / (time.perf_counter() - t))
+        cpu_rates.append(n_envs * steps / (time.process_time() - c))
     env.close()
     assert ends > 0, "the blocks must include episode ends"
-    return max(rates), statistics.median(rates)
+    return max(rates), statistics.median(rates), max(cpu_rates), statistics.median(cpu_rates)
 
 
 def single_step_us(env, blocks: int, steps: int) -> tuple[float, float]:
@@ -90,10 +95,14 @@ def main() -> None:
     wrapped = single_step_us(made, args.blocks, 5000)
     raw = single_step_us(made.unwrapped, args.blocks, 5000)
     load1 = os.getloadavg()[0]
-    rows = [
-        ("vector env, N = 1024, scenario as is", fixed, "env steps/s", ">= 1,000,000"),
-        ("vector env, N = 1024, `randomize` drawn each episode", drawn, "env steps/s", ""),
-    ]
+    cores = os.cpu_count() or 1
+    rows = []
+    for what, r in (("scenario as is", fixed), ("`randomize` drawn each episode", drawn)):
+        rows += [
+            (f"vector env, N = 1024, {what}", r[:2], "env steps/s (wall)", ">= 1,000,000"),
+            (f"same, per CPU-second x {cores} cores", (r[2] * cores, r[3] * cores),
+             "env steps/s (CPU)", ""),
+        ]  # fmt: skip
     lines = [
         "## Gymnasium environments",
         "",
@@ -107,6 +116,7 @@ def main() -> None:
         "| --- | --- | --- | --- | --- |",
     ]
     for what, (best, median), unit, goal in rows:
+        goal = goal if "as is" in what else ""
         lines.append(f"| {what} | {best:,.0f} | {median:,.0f} | {unit} | {goal} |")
     lines.append(
         f"| one env `step()` through `gymnasium.make` | {wrapped[0]:.1f} | {wrapped[1]:.1f} "
