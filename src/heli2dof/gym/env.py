@@ -260,7 +260,11 @@ class Heli2DOFEnv(gymnasium.Env):
         a = checked_action(action, (2,))
         i = ep.inputs
         if self._rig is not None:
-            reward, status = self._rig_step(k, a)
+            try:
+                reward, status = self._rig_step(k, a)
+            except BaseException:
+                self._k = -1  # the board is closed at 0 V: the next episode needs a reset
+                raise
             diverged_step = -1
         else:
             reward, status, diverged_step = recorded_step(

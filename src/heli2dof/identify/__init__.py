@@ -9,5 +9,13 @@ intervals and identifiability warnings; :mod:`.logs` reads and checks the logs,
 from heli2dof.identify.fit import Identification, Settings, identify
 from heli2dof.identify.logs import Log, LogError, check_log, log_of, read_log
 
-__all__ = ["Identification", "Log", "LogError", "Settings", "check_log", "identify", "log_of",
-           "read_log"]
+__all__ = [
+    "Identification",
+    "Log",
+    "LogError",
+    "Settings",
+    "check_log",
+    "identify",
+    "log_of",
+    "read_log",
+]

@@ -102,22 +102,45 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "data cannot separate are named in warnings. See docs/identification.md.",
     )
     p.add_argument("logs", nargs="+", metavar="LOG.csv", help="logs fitted together")
-    p.add_argument("--free", required=True, metavar="KEY[,KEY...]",
-                   help="[plant] keys to estimate, e.g. J_pitch_kg_m2,K_pp_Nm_V,B_yaw_Nms_rad")
+    p.add_argument(
+        "--free",
+        required=True,
+        metavar="KEY[,KEY...]",
+        help="[plant] keys to estimate, e.g. J_pitch_kg_m2,K_pp_Nm_V,B_yaw_Nms_rad",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
-    p.add_argument("--scenario", metavar="FILE",
-                   help="scenario whose [plant] holds the fixed values and the first start "
-                   "(default: the manual's), and whose step_s is the RK4 step")
-    p.add_argument("--validate", action="append", default=[], metavar="LOG.csv",
-                   help="a log not fitted, compared with the identified model (repeatable)")
-    p.add_argument("--columns", metavar="MAP",
-                   help="column names of other tools' CSVs: KEY=NAME[:UNIT],... with KEY in "
-                   "t_s, pitch_rad, yaw_rad, v_pitch_V, v_yaw_V and UNIT s|ms, rad|deg, V "
-                   "(e.g. t_s=time:ms,pitch_rad=theta:deg)")
-    p.add_argument("--segment-s", type=float, default=1.0,
-                   help="length of the multiple-shooting segments (s; 1.0)")
-    p.add_argument("--starts", type=int, default=4,
-                   help="starting points: the scenario's values and a Latin hypercube within "
-                   "1/2-2 times them (4)")
+    p.add_argument(
+        "--scenario",
+        metavar="FILE",
+        help="scenario whose [plant] holds the fixed values and the first start "
+        "(default: the manual's), and whose step_s is the RK4 step",
+    )
+    p.add_argument(
+        "--validate",
+        action="append",
+        default=[],
+        metavar="LOG.csv",
+        help="a log not fitted, compared with the identified model (repeatable)",
+    )
+    p.add_argument(
+        "--columns",
+        metavar="MAP",
+        help="column names of other tools' CSVs: KEY=NAME[:UNIT],... with KEY in "
+        "t_s, pitch_rad, yaw_rad, v_pitch_V, v_yaw_V and UNIT s|ms, rad|deg, V "
+        "(e.g. t_s=time:ms,pitch_rad=theta:deg)",
+    )
+    p.add_argument(
+        "--segment-s",
+        type=float,
+        default=1.0,
+        help="length of the multiple-shooting segments (s; 1.0)",
+    )
+    p.add_argument(
+        "--starts",
+        type=int,
+        default=4,
+        help="starting points: the scenario's values and a Latin hypercube within "
+        "1/2-2 times them (4)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the starting points (0)")
     p.set_defaults(handler=_cmd_identify)

@@ -219,14 +219,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "run's DIR/trajectory.csv (measured angles, as hil logs them) and DIR/check.json.",
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
-    p.add_argument("--scenario", metavar="FILE",
-                   help="base scenario: plant of the dry run, initial state, encoders, LQR "
-                   "weights and controller model (default: the defaults)")
+    p.add_argument(
+        "--scenario",
+        metavar="FILE",
+        help="base scenario: plant of the dry run, initial state, encoders, LQR "
+        "weights and controller model (default: the defaults)",
+    )
     d = Excitation()
     for name in Excitation.__dataclass_fields__:
         flag = "--" + name.replace("_", "-")
         default = getattr(d, name)
         shown = {"pitch_period_s": "the duration", "yaw_period_s": "twice the duration"}
-        p.add_argument(flag, type=float, default=default, dest=name,
-                       help=f"({shown.get(name) or f'{default:g}'})")
+        p.add_argument(
+            flag,
+            type=float,
+            default=default,
+            dest=name,
+            help=f"({shown.get(name) or f'{default:g}'})",
+        )
     p.set_defaults(handler=_cmd_excite)

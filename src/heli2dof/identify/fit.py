@@ -271,9 +271,7 @@ def reduced_information(jtj: np.ndarray, n_free: int) -> np.ndarray:
     return u - np.einsum("sij,sjk,slk->il", w, np.linalg.pinv(v), w)
 
 
-def _damped_step(
-    ev: Evaluation, n_free: int, lam: float
-) -> tuple[np.ndarray, np.ndarray, float]:
+def _damped_step(ev: Evaluation, n_free: int, lam: float) -> tuple[np.ndarray, np.ndarray, float]:
     """Levenberg-Marquardt step ``(dp, dx (S, 4), predicted decrease)`` with Marquardt's scaling."""
     assert ev.jtj is not None and ev.jtr is not None
     u, w, v = schur_parts(ev.jtj, n_free)
@@ -329,9 +327,11 @@ def levenberg_marquardt(
         trial = evaluate(problem, u_new, x_new, jacobian=False)
         gain = (ev.cost - trial.cost) / predicted if predicted > 0 else -1.0
         if trial.cost < ev.cost and gain > 0:
-            small = np.max(np.abs(u_new - u), initial=0.0) < 1e-10 * (
-                1 + np.max(np.abs(u), initial=0.0)
-            ) and np.max(np.abs(dx)) < 1e-12
+            small = (
+                np.max(np.abs(u_new - u), initial=0.0)
+                < 1e-10 * (1 + np.max(np.abs(u), initial=0.0))
+                and np.max(np.abs(dx)) < 1e-12
+            )
             flat = ev.cost - trial.cost < 1e-12 * ev.cost
             u, x = u_new, x_new
             ev = evaluate(problem, u, x, jacobian=True)

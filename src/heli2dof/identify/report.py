@@ -71,7 +71,10 @@ def summary(ident: Identification) -> dict[str, Any]:
             for o in ident.starts
         ],
         "settings": {
-            "segment_s": s.segment_s, "step_s": s.step_s, "starts": s.starts, "seed": s.seed,
+            "segment_s": s.segment_s,
+            "step_s": s.step_s,
+            "starts": s.starts,
+            "seed": s.seed,
         },  # fmt: skip
         "plant": {k: getattr(ident.plant, k) for k in FIELDS},
     }

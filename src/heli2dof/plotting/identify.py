@@ -52,8 +52,10 @@ def plot_estimates(ident: Identification, path: str | Path) -> None:
     fig, ax = plt.subplots(figsize=(8, 0.5 * n + 1.5), layout="constrained")
     y = np.arange(n)
     rel = lambda v: 100.0 * (v - ref) / scale  # noqa: E731
-    for iv, color, label in ((ident.interval, "tab:orange", "95 % (all together)"),
-                             (ident.marginal_interval, "tab:blue", "95 % (each alone)")):
+    for iv, color, label in (
+        (ident.interval, "tab:orange", "95 % (all together)"),
+        (ident.marginal_interval, "tab:blue", "95 % (each alone)"),
+    ):
         lo, hi = rel(iv[:, 0]), rel(iv[:, 1])
         finite = np.isfinite(lo) & np.isfinite(hi)
         ax.hlines(y[finite], lo[finite], hi[finite], color=color, linewidth=6 if
