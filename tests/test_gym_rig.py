@@ -153,3 +153,21 @@ def test_bad_rig_options_name_the_option(rig, message):
         gymnasium.make("heli2dof/Heli2DOF-v0", board="virtual://127.0.0.1:9", rig=rig)
     with pytest.raises(OptionError, match="rig: options of a board run need board=URL"):
         gymnasium.make("heli2dof/Heli2DOF-v0", rig={"rest_s": 1})
+
+
+def test_a_board_failure_stops_at_zero_volts(tmp_path):
+    """Commands lost on the link: a read times out (BoardError) in the reset or a step; 0 V."""
+    from heli2dof.boards.base import BoardError
+
+    path = tmp_path / "hanging.toml"
+    path.write_text(HANGING)
+    with VirtualHeliProcess(["--scenario", str(path), "--loss", "0.2", *PATIENT_HELI]) as heli:
+        env = _make(heli, path)
+        with pytest.raises(BoardError):
+            env.reset()
+            for _ in range(10_000):
+                env.step(np.array([1.0, 1.0]))
+        status = heli.status()
+        with pytest.raises(RuntimeError, match="reset"):
+            env.step(np.array([1.0, 1.0]))
+    assert (status.v_pitch_last, status.v_yaw_last) == (0.0, 0.0)
