@@ -171,3 +171,39 @@ def test_a_board_failure_stops_at_zero_volts(tmp_path):
         with pytest.raises(RuntimeError, match="reset"):
             env.step(np.array([1.0, 1.0]))
     assert (status.v_pitch_last, status.v_yaw_last) == (0.0, 0.0)
+
+
+def test_on_a_quanser_card_reset_rezeros_the_encoders_and_close_ends_at_zero_volts(monkeypatch):
+    """Against the recording stand-in of ``quanser.hardware`` (tests/test_boards_quanser.py)."""
+    import types
+
+    from test_boards_quanser import make_hardware
+
+    calls: list[tuple] = []
+    package = types.ModuleType("quanser")
+    package.hardware = make_hardware(calls, counts=(100, -50))
+    monkeypatch.setitem(sys.modules, "quanser", package)
+    monkeypatch.setitem(sys.modules, "quanser.hardware", package.hardware)
+    env = gymnasium.make(
+        "heli2dof/Heli2DOF-v0", scenario="tracking", board="quanser://q2_usb/0", rig=RIG
+    )
+    with env:
+        for _ in range(2):
+            obs, info = env.reset()
+            # the counts at rest are the scenario's initial pose (-40 deg, 0)
+            assert obs[0] == pytest.approx(np.radians(-40.0)) and obs[2] == 0.0
+            for _ in range(3):
+                env.step(np.array([0.5, -0.5]))
+    names = [c[0] for c in calls]
+    assert names[-1] == "close"
+    writes = [c for c in calls if c[0] == "write_analog"]
+    assert writes[-1] == ("write_analog", [0, 1], 2, [0.0, 0.0])
+    assert ("write_analog", [0, 1], 2, [12.0 / 5, -7.5 / 3]) in writes  # V / amplifier gain
+    # every reset re-opens the card, which zeros the encoders before its clock starts
+    opens = [i for i, n in enumerate(names) if n == "HIL"]
+    assert len(opens) == 3  # open for the first rest wait, then a re-open at each reset
+    for i in opens:
+        assert names[i + 1] == "set_encoder_counts"
+    for i in opens[1:]:  # each re-open follows a close at 0 V
+        before = [c for c in calls[:i] if c[0] in ("write_analog", "close")]
+        assert before[-1][0] == "close" and before[-2][-1] == [0.0, 0.0]
