@@ -14,7 +14,7 @@ as a heli2dof controller (``PolicyController``) through ``heli2dof.simulate`` on
 the task scenario, beside LQR+I's ``heli2dof run``. The controller file it writes
 is what ``heli2dof run`` / ``sweep`` / ``benchmark`` take.
 
-Run: ``python examples/train_cem.py [--budget-s 100] [--out cem-out]``.
+Run: ``python examples/train_cem.py [--budget-s 60] [--out cem-out]``.
 """
 
 from __future__ import annotations
@@ -114,7 +114,7 @@ def evaluate(policy: LinearPolicy, n: int, seed: int) -> dict[str, float]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--budget-s", type=float, default=100.0, help="training time (s)")
+    parser.add_argument("--budget-s", type=float, default=60.0, help="training time (s)")
     parser.add_argument("--population", type=int, default=48)
     parser.add_argument("--episodes", type=int, default=4, help="per candidate and iteration")
     parser.add_argument("--seed", type=int, default=0)
