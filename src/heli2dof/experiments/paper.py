@@ -37,7 +37,8 @@ from heli2dof.experiments.export import (
     write_paper_mat,
 )
 from heli2dof.experiments.report import FigureSection, findings, write_report
-from heli2dof.outputs import staged_output
+from heli2dof.jit import say_if_compiling
+from heli2dof.outputs import check_target, staged_output
 from heli2dof.scenario import Scenario, load_scenario, parse_scenario, read_toml
 from heli2dof.sweeps.spec import with_values
 
@@ -247,6 +248,7 @@ def reproduce(
 
 def _cmd_paper(args: argparse.Namespace) -> int:
     start = time.perf_counter()
+    check_target(args.out)  # before the progress bar: an unusable --out is one line
     console = Console(stderr=True)
     columns = (
         TextColumn("{task.description:<34}"),
@@ -265,6 +267,7 @@ def _cmd_paper(args: argparse.Namespace) -> int:
             started = True
             progress.update(task, description=description, total=total)
 
+        say_if_compiling()
         found = reproduce(args.out, quick=args.quick, advance=advance)
         progress.advance(task)
     label, window, aibs, lqr = found["comparisons"][0]
