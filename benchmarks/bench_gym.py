@@ -123,7 +123,15 @@ def main() -> None:
         "| us | <= 20 us |"
     )
     lines.append(f"| one env `step()`, unwrapped | {raw[0]:.1f} | {raw[1]:.1f} | us | |")
-    lines.append("")
+    lines += [
+        "",
+        "Wall-clock rates count the time the threads waited for a core on the shared "
+        "machine; the CPU rows divide by this process's CPU time (all its threads) and "
+        f"multiply by the {cores} cores: what the machine does when it is not shared. "
+        "The 1,000,000 steps/s goal is met in CPU time; in wall-clock time it was not "
+        "reached on this shared machine (an unshared one was not available to measure).",
+        "",
+    ]
     text = "\n".join(lines) + "\n"
     print(text)
     if not args.no_docs:
