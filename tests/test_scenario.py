@@ -2,14 +2,27 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import re
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import heli2dof
 from heli2dof import ScenarioError, load_scenario, parse_scenario
-from heli2dof.params import PlantParams
+from heli2dof.params import ParameterError, PlantParams
+from heli2dof.scenario import (
+    ControllerSpec,
+    Disturbance,
+    InitialState,
+    LqrSpec,
+    PlantChange,
+    ReferenceSpec,
+    Scenario,
+    SensorSpec,
+)
 
 
 def test_empty_file_gives_the_documented_defaults(tmp_path) -> None:
@@ -170,13 +183,129 @@ def test_any_value_is_accepted_or_refused_naming_its_key(path, value) -> None:
 @pytest.mark.parametrize(
     ("data", "message"),
     [
-        ({"step_s": 1e-300}, "sample_time_s must be a whole multiple"),
+        ({"step_s": 1e-300}, "step_s is too small: sample_time_s / step_s = 5e+298"),
+        ({"step_s": 1e-10}, "step_s is too small"),
+        ({"step_s": 0.1}, "step_s must not be longer than sample_time_s"),
         ({"sample_time_s": 1e-300, "step_s": 1e-300}, "duration_s / sample_time_s must be at most"),
     ],
 )
-def test_absurd_step_counts_are_refused(data, message) -> None:
-    with pytest.raises(ScenarioError, match=message):
+def test_absurd_step_counts_are_refused_naming_the_cause(data, message) -> None:
+    """A tiny step_s is blamed on step_s, not on "whole multiple"."""
+    with pytest.raises(ScenarioError, match=re.escape(message)) as err:
         parse_scenario(data)
+    assert "whole multiple" not in str(err.value)
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda: Scenario(step_s=1e-10), "step_s is too small"),
+        (lambda: Scenario(duration_s=-1.0), "duration_s must be positive"),
+        (lambda: Scenario(duration_s="60"), "duration_s must be a number"),
+        (lambda: Scenario(sample_time_s=0.0015), "sample_time_s must be a whole multiple"),
+        (lambda: Scenario(reference_pitch=ReferenceSpec(period_s=0.0)), "reference.pitch.period_s"),
+        (lambda: Scenario(reference_yaw=ReferenceSpec(shape="tri")), "reference.yaw.shape"),
+        (lambda: Scenario(controller=ControllerSpec(pitch="pid")), "controller.pitch must be one"),
+        (
+            lambda: Scenario(controller=ControllerSpec(model_mass_kg=9.0)),
+            "controller.model_mass_kg must lie within",
+        ),
+        (
+            lambda: Scenario(changes=(PlantChange(t_s=1.0, values={"mass_kg": -1.0}),)),
+            "plant.change[0].mass_kg must be positive",
+        ),
+        (
+            lambda: Scenario(changes=(PlantChange(2.0), PlantChange(1.0))),
+            "plant.change[1].t_s: changes must be in time order",
+        ),
+        (lambda: Scenario(disturbances=[Disturbance(1.0)]), "disturbance must be a tuple"),
+        (lambda: Scenario(sensor=SensorSpec(seed=-1)), "sensor.seed must not be negative"),
+        (lambda: Scenario(initial=InitialState(pitch_deg=math.nan)), "initial.pitch_deg"),
+        (lambda: Scenario(name=3), "name must be a string"),
+        (lambda: dataclasses.replace(Scenario(), step_s=0.0), "step_s must be positive"),
+        (lambda: Scenario().replace(sample_time_s=1e-5), "step_s must not be longer"),
+        (
+            lambda: Scenario().replace(
+                controller=dataclasses.replace(ControllerSpec(), lqr=LqrSpec(r=(1.0, 0.0)))
+            ),
+            "controller.lqr.r[1] must be positive",
+        ),
+    ],
+)
+def test_public_construction_validates_like_a_file(make, message) -> None:
+    """Scenario(...), Scenario.replace and dataclasses.replace run the file's checks."""
+    with pytest.raises(ScenarioError) as err:
+        make()
+    assert message in str(err.value) and "\n" not in str(err.value)
+
+
+def test_an_invalid_scenario_built_in_python_cannot_run() -> None:
+    """The issue's case: a Scenario(...) with an invalid value used to simulate."""
+    with pytest.raises(ScenarioError, match="plant.mass_kg must be positive"):
+        heli2dof.simulate(Scenario(plant=_unchecked_plant(mass_kg=-1.0)))
+
+
+def _unchecked_plant(**values: float) -> PlantParams:
+    """A PlantParams with invalid values, bypassing its own check, to reach Scenario's."""
+    plant = PlantParams()
+    for k, v in values.items():
+        object.__setattr__(plant, k, v)
+    return plant
+
+
+@pytest.mark.parametrize(
+    ("values", "message"),
+    [
+        ({"mass_kg": -1.0}, "mass_kg must be positive (got -1)"),
+        ({"K_yy_Nm_V": 0.0}, "K_yy_Nm_V must be positive"),
+        ({"g_m_s2": -9.81}, "g_m_s2 must not be negative"),
+        ({"B_pitch_Nms_rad": math.inf}, "B_pitch_Nms_rad must be finite"),
+        ({"K_py_Nm_V": "0.1"}, "K_py_Nm_V must be a number"),
+    ],
+)
+def test_plant_params_validate_on_construction_and_replace(values, message) -> None:
+    with pytest.raises(ParameterError, match=re.escape(message)):
+        PlantParams(**values)
+    with pytest.raises(ParameterError, match=re.escape(message)):
+        PlantParams().replace(**values)
+    PlantParams(K_py_Nm_V=-0.1, g_m_s2=0.0)  # coupling of either sign, no gravity: allowed
+
+
+def test_a_valid_scenario_built_in_python_equals_the_parsed_one() -> None:
+    built = Scenario(name="x", reference_pitch=ReferenceSpec(shape="sine", amplitude_deg=5.0))
+    parsed = parse_scenario({"reference": {"pitch": {"shape": "sine", "amplitude_deg": 5}}}, "x")
+    assert built == parsed
+
+
+@pytest.mark.parametrize(
+    ("text", "key"),
+    [
+        ('"plant.mass_kg" = 2.0\n[plant]\nmass_kg = 1.0\n', "plant.mass_kg"),
+        (
+            '[reference]\n"pitch.period_s" = 4.0\n[reference.pitch]\nperiod_s = 3.0\n',
+            "reference.pitch.period_s",
+        ),
+        (
+            '"controller.backstepping.c1" = 3.0\n[controller.backstepping]\nc1 = 4.0\n',
+            "controller.backstepping.c1",
+        ),
+        ('"plant" = 3.0\n"plant.mass_kg" = 2.0\n', "plant"),
+        ('[[plant.change]]\nt_s = 1.0\n"mass_kg" = 2.0\n"t_s.x" = 1.0\n', "plant.change[0].t_s"),
+    ],
+)
+def test_a_key_given_twice_under_two_spellings_is_refused(tmp_path, text, key) -> None:
+    path = tmp_path / "twice.toml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(path)
+    assert str(err.value).startswith(f"{key} is given twice")
+
+
+def test_a_quoted_dotted_key_means_the_nested_key(tmp_path) -> None:
+    path = tmp_path / "dotted.toml"
+    path.write_text('"plant.mass_kg" = 2.0\n"reference.pitch.shape" = "sine"\n')
+    s = load_scenario(path)
+    assert s.plant.mass_kg == 2.0 and s.reference_pitch.shape == "sine"
 
 
 def test_controller_model_pins_the_belief_apart_from_the_truth() -> None:

@@ -12,9 +12,58 @@ The compiled kernels do not take the dataclass: they take the vector
 from __future__ import annotations
 
 import dataclasses
+import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
+
+
+class ParameterError(ValueError):
+    """A plant parameter that is not a finite number or breaks its sign rule.
+
+    ``field`` names the parameter, ``problem`` says what is wrong with it.
+    """
+
+    def __init__(self, field: str, problem: str) -> None:
+        super().__init__(f"{field} {problem}")
+        self.field = field
+        self.problem = problem
+
+
+POSITIVE = frozenset(
+    {
+        "mass_kg",
+        "l_cm_m",
+        "J_pitch_kg_m2",
+        "J_yaw_kg_m2",
+        "K_pp_Nm_V",
+        "K_yy_Nm_V",
+        "v_pitch_max_V",
+        "v_yaw_max_V",
+    }
+)
+"""Parameters that must be positive."""
+
+NONNEGATIVE = frozenset({"B_pitch_Nms_rad", "B_yaw_Nms_rad", "g_m_s2"})
+"""Parameters that must not be negative (the cross-coupling constants may have any sign)."""
+
+
+def parameter_problem(field: str, value: object) -> str | None:
+    """What is wrong with ``value`` for the parameter ``field``, or None.
+
+    Every parameter is a finite real number; see :data:`POSITIVE` and
+    :data:`NONNEGATIVE` for the sign rules.
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return f"must be a number (got {value!r})"
+    if not math.isfinite(value):
+        return f"must be finite (got {value})"
+    if field in POSITIVE and not value > 0:
+        return f"must be positive (got {value:g})"
+    if field in NONNEGATIVE and not value >= 0:
+        return f"must not be negative (got {value:g})"
+    return None
 
 
 @dataclass(frozen=True)
@@ -41,6 +90,12 @@ class PlantParams:
     v_pitch_max_V, v_yaw_max_V : float
         Amplifier limits of the pitch and yaw motors (V): commands are clipped to
         ``±v_max``.
+
+    Raises
+    ------
+    ParameterError
+        When a field is not a finite number or breaks its sign rule
+        (:func:`parameter_problem`), on construction and on :meth:`replace`.
     """
 
     mass_kg: float = 1.3872
@@ -56,6 +111,12 @@ class PlantParams:
     g_m_s2: float = 9.81
     v_pitch_max_V: float = 24.0
     v_yaw_max_V: float = 15.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            problem = parameter_problem(f.name, getattr(self, f.name))
+            if problem:
+                raise ParameterError(f.name, problem)
 
     @property
     def pitch_inertia_kg_m2(self) -> float:

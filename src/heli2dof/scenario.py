@@ -4,6 +4,12 @@ Every key has a default, so a file holds only what differs from it; unknown keys
 are errors. Angles are in degrees in the file and in radians everywhere else.
 Every problem is reported as a :class:`ScenarioError` whose message names the
 offending key by its dotted name, e.g. ``plant.mass_kg must be positive (got -1)``.
+
+Values are judged in one place, :func:`check_scenario`, which every construction
+of a :class:`Scenario` runs: from a file, ``Scenario(...)``, :meth:`Scenario.replace`
+or ``dataclasses.replace``. The parts (:class:`ReferenceSpec`, :class:`ControllerSpec`,
+...) are plain records, not checked on their own: they are checked when a
+``Scenario`` is built from them, which is the only way they reach a run.
 """
 
 from __future__ import annotations
@@ -11,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import numbers
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -20,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from heli2dof.params import FIELDS as PLANT_FIELDS
-from heli2dof.params import PlantParams
+from heli2dof.params import ParameterError, PlantParams, parameter_problem
 
 MAX_COUNT = 10**8
 """Upper bound on samples per run and RK4 steps per sample (guards against absurd inputs)."""
@@ -113,6 +120,9 @@ class AdaptationSpec:
     law: str = "corrected"
 
 
+ADAPTATION_LAWS = ("corrected", "paper")
+
+
 @dataclass(frozen=True)
 class LqrSpec:
     """Diagonals of the LQR weights for ``[theta, psi, theta', psi', z_theta, z_psi]`` and ``V``."""
@@ -184,7 +194,14 @@ class SensorSpec:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A validated simulation scenario (times in s, angles in rad unless named ``_deg``)."""
+    """A validated simulation scenario (times in s, angles in rad unless named ``_deg``).
+
+    Raises
+    ------
+    ScenarioError
+        On construction (and on any ``replace``) when a value is invalid; see
+        :func:`check_scenario`.
+    """
 
     name: str = "scenario"
     description: str = ""
@@ -199,6 +216,9 @@ class Scenario:
     reference_yaw: ReferenceSpec = ReferenceSpec()
     controller: ControllerSpec = ControllerSpec()
     sensor: SensorSpec = SensorSpec()
+
+    def __post_init__(self) -> None:
+        check_scenario(self)
 
     @property
     def n_samples(self) -> int:
@@ -216,7 +236,7 @@ class Scenario:
         return self.controller.belief(self.plant)
 
     def replace(self, **changes: Any) -> Scenario:
-        """Return a copy with top-level fields changed (no re-validation)."""
+        """Return a copy with top-level fields changed, validated like any scenario."""
         return dataclasses.replace(self, **changes)
 
 
@@ -231,23 +251,219 @@ def _nonnegative(v: float) -> str | None:
     return None if v >= 0 else "must not be negative"
 
 
-_PLANT_RULES = {
-    "mass_kg": _positive,
-    "l_cm_m": _positive,
-    "J_pitch_kg_m2": _positive,
-    "J_yaw_kg_m2": _positive,
-    "K_pp_Nm_V": _positive,
-    "K_yy_Nm_V": _positive,
-    "B_pitch_Nms_rad": _nonnegative,
-    "B_yaw_Nms_rad": _nonnegative,
-    "g_m_s2": _nonnegative,
-    "v_pitch_max_V": _positive,
-    "v_yaw_max_V": _positive,
-}
-
-
 def _fmt(value: Any) -> str:
     return repr(value) if isinstance(value, str) else str(value)
+
+
+def _check_number(value: Any, key: str, rule=None) -> None:
+    """Refuse anything but a finite real number that satisfies ``rule``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ScenarioError(f"{key} must be a number (got {_fmt(value)})")
+    if not math.isfinite(value):
+        raise ScenarioError(f"{key} must be finite (got {value})")
+    problem = rule(value) if rule else None
+    if problem:
+        raise ScenarioError(f"{key} {problem} (got {value:g})")
+
+
+def _check_whole(value: Any, key: str, minimum: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise ScenarioError(f"{key} must be a whole number (got {_fmt(value)})")
+    if value < minimum:
+        word = "positive" if minimum == 1 else "not be negative"
+        raise ScenarioError(f"{key} must {'be ' if minimum == 1 else ''}{word} (got {value})")
+
+
+def _string(value: Any, key: str, choices: tuple[str, ...] | None = None) -> str:
+    if not isinstance(value, str):
+        raise ScenarioError(f"{key} must be a string (got {_fmt(value)})")
+    if choices is not None and value not in choices:
+        raise ScenarioError(f"{key} must be one of {', '.join(choices)} (got {value!r})")
+    return value
+
+
+def _check_record(obj: Any, cls: type, key: str, rules: Mapping[str, Any] = {}) -> None:
+    """``obj`` is a ``cls`` whose float fields are finite and obey ``rules`` (file names)."""
+    if not isinstance(obj, cls):
+        raise ScenarioError(f"{key} must be a {cls.__name__} (got {_fmt(obj)})")
+    for f in dataclasses.fields(cls):
+        if f.type == "float":
+            name = f.name.rstrip("_")  # lambda_ is "lambda" in a file
+            _check_number(getattr(obj, f.name), f"{key}.{name}", rules.get(name))
+
+
+def _check_parameters(values: Any, key: str) -> None:
+    """A mapping of plant parameter names to values (``plant.change``, ``controller.model``)."""
+    if not isinstance(values, Mapping):
+        raise ScenarioError(f"{key} must be a mapping of plant parameters (got {_fmt(values)})")
+    for name, value in values.items():
+        if name not in PLANT_FIELDS:
+            raise ScenarioError(f"unknown key {key}.{name}")
+        problem = parameter_problem(name, value)
+        if problem:
+            raise ScenarioError(f"{key}.{name} {problem}")
+
+
+def _check_sequence(items: Any, cls: type, key: str) -> None:
+    if not isinstance(items, tuple) or not all(isinstance(i, cls) for i in items):
+        raise ScenarioError(f"{key} must be a tuple of {cls.__name__} (got {_fmt(items)})")
+
+
+def _check_controller(ctrl: ControllerSpec, plant: PlantParams) -> None:
+    """The ``[controller]`` table's values, and the rules that tie them together."""
+    if not isinstance(ctrl, ControllerSpec):
+        raise ScenarioError(f"controller must be a ControllerSpec (got {_fmt(ctrl)})")
+    _string(ctrl.pitch, "controller.pitch", PITCH_LAWS)
+    _string(ctrl.yaw, "controller.yaw", YAW_LAWS)
+    _check_number(ctrl.model_mass_kg, "controller.model_mass_kg", _positive)
+    if not isinstance(ctrl.anti_windup, bool):
+        raise ScenarioError(
+            f"controller.anti_windup must be true or false (got {_fmt(ctrl.anti_windup)})"
+        )
+    gain_rules = {"c1": _positive, "c2": _positive, "lambda": _positive}
+    _check_record(ctrl.backstepping, BacksteppingGains, "controller.backstepping", gain_rules)
+    _check_record(
+        ctrl.backstepping_yaw, BacksteppingGains, "controller.backstepping.yaw", gain_rules
+    )
+    if isinstance(ctrl.model, Mapping) and "mass_kg" in ctrl.model:
+        raise ScenarioError("controller.model.mass_kg: set controller.model_mass_kg instead")
+    _check_parameters(ctrl.model, "controller.model")
+    ad = ctrl.adaptation
+    _check_record(
+        ad,
+        AdaptationSpec,
+        "controller.adaptation",
+        {"gamma": _nonnegative, "mass_min_kg": _positive, "mass_max_kg": _positive},
+    )
+    _string(ad.law, "controller.adaptation.law", ADAPTATION_LAWS)
+    if ad.mass_min_kg >= ad.mass_max_kg:
+        raise ScenarioError("controller.adaptation.mass_min_kg must be below mass_max_kg")
+    if not isinstance(ctrl.lqr, LqrSpec):
+        raise ScenarioError(f"controller.lqr must be a LqrSpec (got {_fmt(ctrl.lqr)})")
+    for name, length, rule in (("q", 6, _nonnegative), ("r", 2, _positive)):
+        vector = getattr(ctrl.lqr, name)
+        if not isinstance(vector, tuple) or len(vector) != length:
+            raise ScenarioError(
+                f"controller.lqr.{name} must be a list of {length} numbers (got {_fmt(vector)})"
+            )
+        for i, v in enumerate(vector):
+            _check_number(v, f"controller.lqr.{name}[{i}]", rule)
+    _check_record(ctrl.open_loop, OpenLoopSpec, "controller.open_loop")
+
+    if ctrl.pitch == "aibs" and not ad.mass_min_kg <= ctrl.model_mass_kg <= ad.mass_max_kg:
+        raise ScenarioError(
+            "controller.model_mass_kg must lie within [mass_min_kg, mass_max_kg] of "
+            f"controller.adaptation for aibs (got {ctrl.model_mass_kg:g})"
+        )
+    belief = ctrl.belief(plant)
+    det = belief.K_pp_Nm_V * belief.K_yy_Nm_V - belief.K_py_Nm_V * belief.K_yp_Nm_V
+    backstepping = ("ibs", "aibs")
+    if (
+        ctrl.pitch in backstepping
+        and ctrl.yaw in backstepping
+        and not abs(det) > 1e-12 * (belief.K_pp_Nm_V * belief.K_yy_Nm_V)
+    ):
+        raise ScenarioError(
+            "controller: the thrust matrix [[K_pp, K_py], [K_yp, K_yy]] of the controller's "
+            "model is singular, so backstepping on both axes cannot solve its voltages"
+        )
+
+
+def _check_sensor(sensor: SensorSpec) -> None:
+    _check_record(
+        sensor,
+        SensorSpec,
+        "sensor",
+        {
+            "derivative_cutoff_hz": _positive,
+            "derivative_damping": _positive,
+            "noise_pitch_deg": _nonnegative,
+            "noise_yaw_deg": _nonnegative,
+        },
+    )
+    _string(sensor.model, "sensor.model", SENSOR_MODELS)
+    _check_whole(sensor.pitch_counts_per_rev, "sensor.pitch_counts_per_rev", 1)
+    _check_whole(sensor.yaw_counts_per_rev, "sensor.yaw_counts_per_rev", 1)
+    _check_whole(sensor.seed, "sensor.seed", 0)
+
+
+def _check_timing(s: Scenario) -> None:
+    """Step, sample time and duration: each named when it is the cause."""
+    for key in ("duration_s", "step_s", "sample_time_s"):
+        _check_number(getattr(s, key), key, _positive)
+    ratio = s.sample_time_s / s.step_s
+    if ratio < 1 - 1e-9:
+        raise ScenarioError(
+            f"step_s must not be longer than sample_time_s "
+            f"(got step_s = {s.step_s:g}, sample_time_s = {s.sample_time_s:g})"
+        )
+    if ratio > MAX_COUNT:
+        raise ScenarioError(
+            f"step_s is too small: sample_time_s / step_s = {ratio:.3g} RK4 steps per sample, "
+            f"at most {MAX_COUNT:.0e} (got step_s = {s.step_s:g})"
+        )
+    if abs(ratio - round(ratio)) > 1e-9 * ratio:
+        raise ScenarioError(
+            f"sample_time_s must be a whole multiple of step_s "
+            f"(got {s.sample_time_s:g} / {s.step_s:g} = {ratio:g})"
+        )
+    samples = s.duration_s / s.sample_time_s
+    if samples > MAX_COUNT:
+        raise ScenarioError(
+            f"duration_s / sample_time_s must be at most {MAX_COUNT:.0e} samples "
+            f"(got {samples:.3g})"
+        )
+    if s.n_samples < 1:
+        raise ScenarioError(f"duration_s must be at least one sample_time_s (got {s.duration_s:g})")
+
+
+def check_scenario(s: Scenario) -> None:
+    """Refuse a scenario with any invalid value; run by every :class:`Scenario` construction.
+
+    The one place where a scenario's values are judged, whether they came from a
+    file (:func:`parse_scenario`), from ``Scenario(...)`` or from
+    ``dataclasses.replace``: types, finiteness, the rule of each key and the rules
+    between keys. The message names the key as a scenario file spells it.
+
+    Raises
+    ------
+    ScenarioError
+        For the first problem found.
+    """
+    _string(s.name, "name")
+    _string(s.description, "description")
+    _check_timing(s)
+    _check_record(s.initial, InitialState, "initial")
+    if not isinstance(s.plant, PlantParams):
+        raise ScenarioError(f"plant must be a PlantParams (got {_fmt(s.plant)})")
+    _check_parameters({name: getattr(s.plant, name) for name in PLANT_FIELDS}, "plant")
+    _check_sequence(s.changes, PlantChange, "plant.change")
+    previous = 0.0
+    for i, change in enumerate(s.changes):
+        key = f"plant.change[{i}]"
+        _check_number(change.t_s, f"{key}.t_s", _nonnegative)
+        if change.t_s < previous:
+            raise ScenarioError(f"{key}.t_s: changes must be in time order (got {change.t_s:g})")
+        previous = change.t_s
+        _check_parameters(change.values, key)
+        _check_number(change.added_mass_kg, f"{key}.added_mass_kg", _nonnegative)
+        _check_number(change.added_mass_arm_m, f"{key}.added_mass_arm_m")
+    _check_sequence(s.disturbances, Disturbance, "disturbance")
+    for i, d in enumerate(s.disturbances):
+        _check_record(
+            d, Disturbance, f"disturbance[{i}]", {"t_s": _nonnegative, "duration_s": _positive}
+        )
+    for axis in ("pitch", "yaw"):
+        key = f"reference.{axis}"
+        spec = getattr(s, f"reference_{axis}")
+        rules = {"period_s": _positive, "prefilter_rad_s": _nonnegative}
+        _check_record(spec, ReferenceSpec, key, rules)
+        _string(spec.shape, f"{key}.shape", REFERENCE_SHAPES)
+    _check_controller(s.controller, s.plant)
+    _check_sensor(s.sensor)
+
+
+# --------------------------------------------------------------------------- parsing
 
 
 _INT64 = 2**63
@@ -260,12 +476,9 @@ def _check_int64(value: int, key: str) -> None:
 
 
 def _number(value: Any, key: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ScenarioError(f"{key} must be a number (got {_fmt(value)})")
-    if isinstance(value, int):
+    if isinstance(value, int) and not isinstance(value, bool):
         _check_int64(value, key)
-    if not math.isfinite(value):
-        raise ScenarioError(f"{key} must be finite (got {value})")
+    _check_number(value, key)
     return float(value)
 
 
@@ -273,14 +486,6 @@ def _integer(value: Any, key: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
         raise ScenarioError(f"{key} must be a whole number (got {_fmt(value)})")
     _check_int64(value, key)
-    return value
-
-
-def _string(value: Any, key: str, choices: tuple[str, ...] | None = None) -> str:
-    if not isinstance(value, str):
-        raise ScenarioError(f"{key} must be a string (got {_fmt(value)})")
-    if choices is not None and value not in choices:
-        raise ScenarioError(f"{key} must be one of {', '.join(choices)} (got {value!r})")
     return value
 
 
@@ -298,31 +503,58 @@ def _check_keys(table: Mapping[str, Any], allowed: set[str] | tuple[str, ...], p
             raise ScenarioError(f"unknown key {prefix}{k}{hint}")
 
 
-def _rule(rule, value: float, key: str) -> float:
-    problem = rule(value) if rule else None
-    if problem:
-        raise ScenarioError(f"{key} {problem} (got {value:g})")
-    return value
-
-
 def _numbers(
     table: Mapping[str, Any],
     cls: type,
     prefix: str,
-    rules: Mapping[str, Any],
     renames: Mapping[str, str] | None = None,
 ) -> Any:
     """Build dataclass ``cls`` (all-number fields) from ``table``, with defaults."""
     renames = renames or {}
     names = {renames.get(f.name, f.name): f.name for f in dataclasses.fields(cls)}
     _check_keys(table, set(names), prefix)
-    kwargs = {}
+    kwargs = {names[key]: _number(value, prefix + key) for key, value in table.items()}
+    try:
+        return cls(**kwargs)
+    except ParameterError as exc:
+        raise ScenarioError(f"{prefix}{exc}") from None
+
+
+def nest_dotted_keys(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Read a quoted dotted key (``"plant.mass_kg" = 2``) as the nested key it spells.
+
+    Sweep files spell scenario keys that way, so scenario files accept it too. The
+    same key given under two spellings (``"plant.mass_kg"`` and ``[plant]
+    mass_kg``) is refused rather than one of them silently dropped.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the key given twice.
+    """
+    out: dict[str, Any] = {}
     for key, value in table.items():
-        kwargs[names[key]] = _rule(rules.get(key), _number(value, prefix + key), prefix + key)
-    return cls(**kwargs)
+        if isinstance(value, dict):
+            value = nest_dotted_keys(value, f"{prefix}{key}.")
+        elif isinstance(value, list):
+            value = [
+                nest_dotted_keys(v, f"{prefix}{key}[{i}].") if isinstance(v, dict) else v
+                for i, v in enumerate(value)
+            ]
+        for name in reversed(key.split(".")[1:]):
+            value = {name: value}
+        _merge(out, key.split(".")[0], value, prefix)
+    return out
 
 
-# --------------------------------------------------------------------------- parsing
+def _merge(into: dict[str, Any], key: str, value: Any, prefix: str) -> None:
+    if key not in into:
+        into[key] = value
+    elif isinstance(into[key], dict) and isinstance(value, dict):
+        for k, v in value.items():
+            _merge(into[key], k, v, f"{prefix}{key}.")
+    else:
+        raise ScenarioError(f"{prefix}{key} is given twice, under two spellings; give it once")
 
 
 _TOP_KEYS = (
@@ -342,16 +574,15 @@ _TOP_KEYS = (
 
 def _parse_reference(table: Any, key: str) -> ReferenceSpec:
     table = dict(_table(table, key))
-    shape = _string(table.pop("shape", "constant"), f"{key}.shape", REFERENCE_SHAPES)
-    rules = {"period_s": _positive, "prefilter_rad_s": _nonnegative}
-    spec = _numbers(table, ReferenceSpec, key + ".", rules)
+    shape = table.pop("shape", "constant")
+    spec = _numbers(table, ReferenceSpec, key + ".")
     return dataclasses.replace(spec, shape=shape)
 
 
 def _parse_plant(table: Any) -> tuple[PlantParams, tuple[PlantChange, ...]]:
     table = dict(_table(table, "plant"))
     changes_raw = table.pop("change", [])
-    plant = _numbers(table, PlantParams, "plant.", _PLANT_RULES)
+    plant = _numbers(table, PlantParams, "plant.")
     if not isinstance(changes_raw, list):
         raise ScenarioError("plant.change must be an array of tables ([[plant.change]])")
     changes = []
@@ -362,21 +593,10 @@ def _parse_plant(table: Any) -> tuple[PlantParams, tuple[PlantChange, ...]]:
         _check_keys(entry, allowed, prefix)
         if "t_s" not in entry:
             raise ScenarioError(f"{prefix}t_s is required")
-        t_s = _rule(_nonnegative, _number(entry["t_s"], prefix + "t_s"), prefix + "t_s")
-        values = {
-            k: _rule(_PLANT_RULES.get(k), _number(v, prefix + k), prefix + k)
-            for k, v in entry.items()
-            if k in PLANT_FIELDS
-        }
-        added = _rule(
-            _nonnegative,
-            _number(entry.get("added_mass_kg", 0.0), prefix + "added_mass_kg"),
-            prefix + "added_mass_kg",
-        )
-        arm = _number(entry.get("added_mass_arm_m", 0.0), prefix + "added_mass_arm_m")
-        changes.append(
-            PlantChange(t_s=t_s, values=values, added_mass_kg=added, added_mass_arm_m=arm)
-        )
+        numbers_ = {k: _number(v, prefix + k) for k, v in entry.items()}
+        values = {k: v for k, v in numbers_.items() if k in PLANT_FIELDS}
+        extra = {k: v for k, v in numbers_.items() if k not in PLANT_FIELDS}
+        changes.append(PlantChange(values=values, **extra))
     changes.sort(key=lambda c: c.t_s)
     return plant, tuple(changes)
 
@@ -390,121 +610,83 @@ def _parse_disturbances(entries: Any) -> tuple[Disturbance, ...]:
         entry = _table(entry, prefix[:-1])
         if "t_s" not in entry:
             raise ScenarioError(f"{prefix}t_s is required")
-        out.append(
-            _numbers(entry, Disturbance, prefix, {"t_s": _nonnegative, "duration_s": _positive})
-        )
+        out.append(_numbers(entry, Disturbance, prefix))
     return tuple(out)
 
 
-def _parse_vector(value: Any, key: str, length: int, rule) -> tuple[float, ...]:
+def _parse_vector(value: Any, key: str, length: int) -> tuple[float, ...]:
     if not isinstance(value, list) or len(value) != length:
         raise ScenarioError(f"{key} must be a list of {length} numbers (got {_fmt(value)})")
-    return tuple(_rule(rule, _number(v, f"{key}[{i}]"), f"{key}[{i}]") for i, v in enumerate(value))
+    return tuple(_number(v, f"{key}[{i}]") for i, v in enumerate(value))
 
 
 def _parse_controller(table: Any) -> ControllerSpec:
     table = dict(_table(table, "controller"))
     allowed = {f.name for f in dataclasses.fields(ControllerSpec)} - {"backstepping_yaw"}
     _check_keys(table, allowed, "controller.")
-    kw: dict[str, Any] = {}
-    if "pitch" in table:
-        kw["pitch"] = _string(table["pitch"], "controller.pitch", PITCH_LAWS)
-    if "yaw" in table:
-        kw["yaw"] = _string(table["yaw"], "controller.yaw", YAW_LAWS)
+    kw: dict[str, Any] = {k: table[k] for k in ("pitch", "yaw", "anti_windup") if k in table}
     if "model_mass_kg" in table:
-        kw["model_mass_kg"] = _rule(
-            _positive,
-            _number(table["model_mass_kg"], "controller.model_mass_kg"),
-            "controller.model_mass_kg",
-        )
-    if "anti_windup" in table:
-        if not isinstance(table["anti_windup"], bool):
-            raise ScenarioError(
-                f"controller.anti_windup must be true or false (got {_fmt(table['anti_windup'])})"
-            )
-        kw["anti_windup"] = table["anti_windup"]
+        kw["model_mass_kg"] = _number(table["model_mass_kg"], "controller.model_mass_kg")
 
     bs = dict(_table(table.get("backstepping", {}), "controller.backstepping"))
     yaw_bs = _table(bs.pop("yaw", {}), "controller.backstepping.yaw")
-    gain_rules = {"c1": _positive, "c2": _positive, "lambda": _positive}
     renames = {"lambda_": "lambda"}
-    kw["backstepping"] = _numbers(
-        bs, BacksteppingGains, "controller.backstepping.", gain_rules, renames
-    )
-    _numbers(yaw_bs, BacksteppingGains, "controller.backstepping.yaw.", gain_rules, renames)
+    kw["backstepping"] = _numbers(bs, BacksteppingGains, "controller.backstepping.", renames)
+    _numbers(yaw_bs, BacksteppingGains, "controller.backstepping.yaw.", renames)
     kw["backstepping_yaw"] = _numbers(
-        {**bs, **yaw_bs}, BacksteppingGains, "controller.backstepping.yaw.", gain_rules, renames
+        {**bs, **yaw_bs}, BacksteppingGains, "controller.backstepping.yaw.", renames
     )
 
     model = _table(table.get("model", {}), "controller.model")
-    allowed_model = set(PLANT_FIELDS) - {"mass_kg"}
     if "mass_kg" in model:
         raise ScenarioError("controller.model.mass_kg: set controller.model_mass_kg instead")
-    _check_keys(model, allowed_model, "controller.model.")
-    kw["model"] = {
-        k: _rule(_PLANT_RULES.get(k), _number(v, f"controller.model.{k}"), f"controller.model.{k}")
-        for k, v in model.items()
-    }
+    _check_keys(model, set(PLANT_FIELDS) - {"mass_kg"}, "controller.model.")
+    kw["model"] = {k: _number(v, f"controller.model.{k}") for k, v in model.items()}
 
     ad = dict(_table(table.get("adaptation", {}), "controller.adaptation"))
-    law = _string(ad.pop("law", "corrected"), "controller.adaptation.law", ("corrected", "paper"))
-    adaptation = _numbers(
-        ad,
-        AdaptationSpec,
-        "controller.adaptation.",
-        {"gamma": _nonnegative, "mass_min_kg": _positive, "mass_max_kg": _positive},
-    )
-    if adaptation.mass_min_kg >= adaptation.mass_max_kg:
-        raise ScenarioError("controller.adaptation.mass_min_kg must be below mass_max_kg")
+    law = ad.pop("law", "corrected")
+    adaptation = _numbers(ad, AdaptationSpec, "controller.adaptation.")
     kw["adaptation"] = dataclasses.replace(adaptation, law=law)
 
     lq = _table(table.get("lqr", {}), "controller.lqr")
     _check_keys(lq, ("q", "r"), "controller.lqr.")
-    lqr = LqrSpec()
-    if "q" in lq:
-        lqr = dataclasses.replace(
-            lqr, q=_parse_vector(lq["q"], "controller.lqr.q", 6, _nonnegative)
-        )
-    if "r" in lq:
-        lqr = dataclasses.replace(lqr, r=_parse_vector(lq["r"], "controller.lqr.r", 2, _positive))
-    kw["lqr"] = lqr
-
+    kw["lqr"] = LqrSpec(
+        **{
+            k: _parse_vector(lq[k], f"controller.lqr.{k}", n)
+            for k, n in (("q", 6), ("r", 2))
+            if k in lq
+        }
+    )
     kw["open_loop"] = _numbers(
         _table(table.get("open_loop", {}), "controller.open_loop"),
         OpenLoopSpec,
         "controller.open_loop.",
-        {},
     )
     return ControllerSpec(**kw)
+
+
+_SENSOR_INTEGERS = ("pitch_counts_per_rev", "yaw_counts_per_rev", "seed")
 
 
 def _parse_sensor(table: Any) -> SensorSpec:
     table = dict(_table(table, "sensor"))
     _check_keys(table, {f.name for f in dataclasses.fields(SensorSpec)}, "sensor.")
     kw: dict[str, Any] = {}
-    if "model" in table:
-        kw["model"] = _string(table.pop("model"), "sensor.model", SENSOR_MODELS)
-    for key in ("pitch_counts_per_rev", "yaw_counts_per_rev", "seed"):
-        if key in table:
-            value = _integer(table.pop(key), f"sensor.{key}")
-            if key != "seed" and value <= 0:
-                raise ScenarioError(f"sensor.{key} must be positive (got {value})")
-            if key == "seed" and value < 0:
-                raise ScenarioError(f"sensor.seed must not be negative (got {value})")
-            kw[key] = value
-    rules = {
-        "derivative_cutoff_hz": _positive,
-        "derivative_damping": _positive,
-        "noise_pitch_deg": _nonnegative,
-        "noise_yaw_deg": _nonnegative,
-    }
     for key, value in table.items():
-        kw[key] = _rule(rules[key], _number(value, f"sensor.{key}"), f"sensor.{key}")
+        if key == "model":
+            kw[key] = value
+        elif key in _SENSOR_INTEGERS:
+            kw[key] = _integer(value, f"sensor.{key}")
+        else:
+            kw[key] = _number(value, f"sensor.{key}")
     return SensorSpec(**kw)
 
 
 def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     """Validate a scenario given as a (TOML-shaped) mapping.
+
+    The mapping's structure (tables, unknown keys, TOML types) is checked here;
+    its values by :func:`check_scenario` when the :class:`Scenario` is built.
 
     Parameters
     ----------
@@ -518,16 +700,14 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     ScenarioError
         With a message naming the first offending key.
     """
-    data = dict(_table(data, "scenario"))
+    data = nest_dotted_keys(_table(data, "scenario"))
     _check_keys(data, _TOP_KEYS, "")
-    kw: dict[str, Any] = {"name": _string(data.get("name", name), "name")}
-    kw["description"] = _string(data.get("description", ""), "description")
+    kw: dict[str, Any] = {"name": data.get("name", name)}
+    kw["description"] = data.get("description", "")
     for key in ("duration_s", "step_s", "sample_time_s"):
         if key in data:
-            kw[key] = _rule(_positive, _number(data[key], key), key)
-    kw["initial"] = _numbers(
-        _table(data.get("initial", {}), "initial"), InitialState, "initial.", {}
-    )
+            kw[key] = _number(data[key], key)
+    kw["initial"] = _numbers(_table(data.get("initial", {}), "initial"), InitialState, "initial.")
     kw["plant"], kw["changes"] = _parse_plant(data.get("plant", {}))
     kw["disturbances"] = _parse_disturbances(data.get("disturbance", []))
     ref = _table(data.get("reference", {}), "reference")
@@ -536,45 +716,7 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     kw["reference_yaw"] = _parse_reference(ref.get("yaw", {}), "reference.yaw")
     kw["controller"] = _parse_controller(data.get("controller", {}))
     kw["sensor"] = _parse_sensor(data.get("sensor", {}))
-    scenario = Scenario(**kw)
-
-    ratio = scenario.sample_time_s / scenario.step_s
-    if not 1 <= ratio <= MAX_COUNT or abs(ratio - round(ratio)) > 1e-9 * ratio:
-        raise ScenarioError(
-            f"sample_time_s must be a whole multiple of step_s "
-            f"(got {scenario.sample_time_s:g} / {scenario.step_s:g} = {ratio:g})"
-        )
-    ctrl = scenario.controller
-    if ctrl.pitch == "aibs" and not (
-        ctrl.adaptation.mass_min_kg <= ctrl.model_mass_kg <= ctrl.adaptation.mass_max_kg
-    ):
-        raise ScenarioError(
-            "controller.model_mass_kg must lie within [mass_min_kg, mass_max_kg] of "
-            f"controller.adaptation for aibs (got {ctrl.model_mass_kg:g})"
-        )
-    belief = scenario.controller_model
-    det = belief.K_pp_Nm_V * belief.K_yy_Nm_V - belief.K_py_Nm_V * belief.K_yp_Nm_V
-    backstepping = ("ibs", "aibs")
-    if (
-        ctrl.pitch in backstepping
-        and ctrl.yaw in backstepping
-        and not abs(det) > 1e-12 * (belief.K_pp_Nm_V * belief.K_yy_Nm_V)
-    ):
-        raise ScenarioError(
-            "controller: the thrust matrix [[K_pp, K_py], [K_yp, K_yy]] of the controller's "
-            "model is singular, so backstepping on both axes cannot solve its voltages"
-        )
-    samples = scenario.duration_s / scenario.sample_time_s
-    if samples > MAX_COUNT:
-        raise ScenarioError(
-            f"duration_s / sample_time_s must be at most {MAX_COUNT:.0e} samples "
-            f"(got {samples:.3g})"
-        )
-    if scenario.n_samples < 1:
-        raise ScenarioError(
-            f"duration_s must be at least one sample_time_s (got {scenario.duration_s:g})"
-        )
-    return scenario
+    return Scenario(**kw)
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
