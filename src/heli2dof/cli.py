@@ -38,7 +38,7 @@ class _Parser(argparse.ArgumentParser):
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from heli2dof.engine import simulate
-    from heli2dof.outputs import staged_output
+    from heli2dof.outputs import json_document, non_finite_keys, staged_output
     from heli2dof.plotting import plot_trajectory
     from heli2dof.scenario import load_scenario
 
@@ -46,10 +46,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     result = simulate(scenario)
     with staged_output(args.out) as stage:
         result.to_csv(stage / "trajectory.csv")
-        (stage / "metrics.json").write_text(json.dumps(result.metrics, indent=2) + "\n")
+        (stage / "metrics.json").write_text(json_document(result.metrics))
         plot_trajectory(result, stage / "trajectory.png")
     m = result.metrics
     status = f"diverged at {m['diverged_at_s']:.3f} s" if m["diverged"] else "ok"
+    non_finite = non_finite_keys(m)
+    if non_finite:
+        status += f" but {', '.join(non_finite)} not finite (null in metrics.json)"
     print(
         f"{scenario.name}: {status}; RMS error pitch {m['pitch']['rms_error_deg']:.3f} deg, "
         f"yaw {m['yaw']['rms_error_deg']:.3f} deg -> {args.out}"

@@ -39,17 +39,20 @@ def tracking_error_deg(result: SimulationResult, axis: str) -> np.ndarray:
 def error_metrics(t: np.ndarray, e: np.ndarray, ts: float) -> dict[str, float]:
     """RMS, IAE, ITAE and maximum of the error samples ``e`` (deg) at times ``t`` (s).
 
-    Returns NaN for every metric when there are no samples.
+    Returns NaN for every metric when there are no samples. An error so large that
+    a sum overflows gives inf (``metrics.json`` writes it as null and lists it under
+    ``non_finite``).
     """
     if e.size == 0:
         return dict.fromkeys(("rms_error_deg", "iae_deg_s", "itae_deg_s2", "max_error_deg"), np.nan)
     a = np.abs(e)
-    return {
-        "rms_error_deg": float(np.sqrt(np.mean(e * e))),
-        "iae_deg_s": float(np.sum(a) * ts),
-        "itae_deg_s2": float(np.sum((t - t[0]) * a) * ts),
-        "max_error_deg": float(np.max(a)),
-    }
+    with np.errstate(over="ignore", invalid="ignore"):  # huge errors overflow to inf: reported
+        return {
+            "rms_error_deg": float(np.sqrt(np.mean(e * e))),
+            "iae_deg_s": float(np.sum(a) * ts),
+            "itae_deg_s2": float(np.sum((t - t[0]) * a) * ts),
+            "max_error_deg": float(np.max(a)),
+        }
 
 
 def run_metrics(result: SimulationResult) -> dict[str, Any]:

@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import csv
 import functools
-import json
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -165,14 +164,14 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
-    from heli2dof.outputs import staged_output
+    from heli2dof.outputs import json_document, staged_output
     from heli2dof.plotting.sweeps import plot_convergence
     from heli2dof.sweeps.tune import history_rows, load_tune, report, summary_lines, tune
 
     spec = load_tune(args.tune)
     with staged_output(args.out) as stage:
         result = tune(spec, workers=args.workers)
-        (stage / "tune.json").write_text(json.dumps(report(spec, result), indent=2) + "\n")
+        (stage / "tune.json").write_text(json_document(report(spec, result)))
         header, rows = history_rows(spec, result)
         with open(stage / "history.csv", "w", newline="", encoding="utf-8") as fh:
             writer = csv.writer(fh)
