@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from heli2dof.plotting import plt
+from heli2dof.plotting import UNDRAWN_NOTE, drawable, has_undrawn, plt
 from heli2dof.sweeps.spec import SweepSpec
 from heli2dof.sweeps.summary import PITCH_RMS, YAW_RMS, settings
 
@@ -36,10 +36,14 @@ def plot_sweep(table: pa.Table, spec: SweepSpec, folder: str | Path) -> list[Pat
     diverged = table.column("diverged").to_numpy(zero_copy_only=False)
     paths = []
     for key in spec.varied_keys:
-        x, labels = _positions(table.column(key).to_pylist())
+        raw_x, labels = _positions(table.column(key).to_pylist())
+        x = drawable(raw_x)
+        undrawn = has_undrawn(raw_x)
         fig, axes = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
         for ax, metric, title in zip(axes, (PITCH_RMS, YAW_RMS), ("pitch", "yaw"), strict=True):
-            y = table.column(metric).to_numpy(zero_copy_only=False)
+            raw_y = table.column(metric).to_numpy(zero_copy_only=False)
+            y = drawable(raw_y)
+            undrawn = undrawn or has_undrawn(raw_y)
             for setting, rows in groups:
                 ok = rows[~diverged[rows]]
                 name = ", ".join(f"{k.split('.')[-1]}={v}" for k, v in setting.items())
@@ -60,7 +64,8 @@ def plot_sweep(table: pa.Table, spec: SweepSpec, folder: str | Path) -> list[Pat
                 ax.set_xticks(range(len(labels)), labels)
             if ax.get_legend_handles_labels()[0]:
                 ax.legend(fontsize="small")
-        fig.suptitle(f"{spec.base_name}: {spec.n_runs} runs")
+        note = f" ({UNDRAWN_NOTE})" if undrawn else ""
+        fig.suptitle(f"{spec.base_name}: {spec.n_runs} runs{note}")
         path = folder / f"rms_vs_{key.replace('.', '_')}.png"
         fig.savefig(path, dpi=100)
         plt.close(fig)
