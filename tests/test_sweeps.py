@@ -49,6 +49,9 @@ seed = 11
 def write(folder: Path, sweep: str = SWEEP, base: str = BASE) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "base.toml").write_text(base)
+    (folder / "twice.toml").write_text(
+        '"plant.J_pitch_kg_m2" = 0.04\n[plant]\nJ_pitch_kg_m2 = 0.05\n'
+    )
     (folder / "sweep.toml").write_text(sweep)
     return folder / "sweep.toml"
 
@@ -340,6 +343,22 @@ BAD = [
         'base = "base.toml"\nsamples = 50\n[random]\n'
         '"plant.B_pitch_Nms_rad" = { normal = [0.0, 1.0] }\n',
         "plant.B_pitch_Nms_rad",
+    ),
+    (
+        "grid key under two spellings",
+        'base = "base.toml"\n[grid]\n"plant.mass_kg" = [1.0]\n[grid.plant]\nmass_kg = [2.0]\n',
+        "grid.plant.mass_kg is given twice",
+    ),
+    (
+        "random key under two spellings",
+        'base = "base.toml"\n[random]\n"plant.mass_kg" = { uniform = [1, 2] }\n'
+        "plant.mass_kg = { uniform = [1, 3] }\n",
+        "random.plant.mass_kg is given twice",
+    ),
+    (
+        "base key under two spellings",
+        'base = "twice.toml"\n[grid]\n"plant.mass_kg" = [1.0]\n',
+        "plant.J_pitch_kg_m2 is given twice",
     ),
     (
         "missing base file",

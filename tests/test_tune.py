@@ -166,6 +166,11 @@ BAD = [
         "controller.backstepping.c2",
     ),
     (
+        "a bound under two spellings",
+        OK.replace("[tune.bounds]\n", '[tune.bounds]\ncontroller.backstepping.c2 = [1.0, 3.0]\n'),
+        "tune.bounds.controller.backstepping.c2 is given twice",
+    ),
+    (
         "tuned and varied",
         OK.replace('"plant.mass_kg" = [1.2, 2.5]', '"controller.backstepping.c1" = [5.0, 7.0]'),
         "tune.bounds.controller.backstepping.c1",

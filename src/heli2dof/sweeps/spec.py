@@ -192,20 +192,34 @@ def number_pair(value: Any, key: str, what: str) -> tuple[float, float]:
 
 
 def flatten_keys(
-    table: Mapping[str, Any], prefix: str = "", is_leaf=lambda v: not isinstance(v, dict)
+    table: Mapping[str, Any],
+    prefix: str = "",
+    is_leaf=lambda v: not isinstance(v, dict),
+    section: str = "",
 ) -> dict[str, Any]:
     """Join nested tables into dotted keys: ``{plant: {mass_kg: v}}`` -> ``{"plant.mass_kg": v}``.
 
     Quoted (``"plant.mass_kg" = ...``) and bare (``plant.mass_kg = ...``) TOML keys give
     the same result; ``is_leaf`` says which values stop the descent.
+
+    Raises
+    ------
+    ScenarioError
+        When two spellings give the same key (``"plant.mass_kg"`` and a
+        ``[grid.plant]`` table's ``mass_kg``); ``section`` (e.g. ``"grid"``) prefixes
+        the key named in the message.
     """
     out: dict[str, Any] = {}
     for key, value in table.items():
         name = f"{prefix}{key}"
-        if is_leaf(value):
-            out[name] = value
-        else:
-            out.update(flatten_keys(value, name + ".", is_leaf))
+        inner = (
+            {name: value} if is_leaf(value) else flatten_keys(value, name + ".", is_leaf, section)
+        )
+        for k, v in inner.items():
+            if k in out:
+                where = f"{section}.{k}" if section else k
+                raise ScenarioError(f"{where} is given twice, under two spellings; give it once")
+            out[k] = v
     return out
 
 
@@ -328,7 +342,7 @@ def _parse_grid(table: Any) -> tuple[tuple[str, tuple[Any, ...]], ...]:
     if not isinstance(table, dict):
         raise ScenarioError(f"grid must be a table (got {_fmt(table)})")
     grid = []
-    for key, values in flatten_keys(table).items():
+    for key, values in flatten_keys(table, section="grid").items():
         if not isinstance(values, list) or not values:
             raise ScenarioError(f"grid.{key} must be a non-empty list (got {_fmt(values)})")
         grid.append((key, tuple(values)))
@@ -345,6 +359,7 @@ def _parse_random(
         is_leaf=lambda v: (
             not isinstance(v, dict) or not any(isinstance(x, dict) for x in v.values())
         ),
+        section="random",
     )
     out = []
     for key, entry in entries.items():

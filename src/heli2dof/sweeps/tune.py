@@ -152,7 +152,7 @@ def parse_tune(data: Mapping[str, Any], folder: Path) -> TuneSpec:
         raise ScenarioError("tune.bounds must be a table of key = [low, high] (got none)")
     base_scenario = parse_scenario(sweep.base, name=sweep.base_name)
     keys, bounds, base = [], [], []
-    for key, value in flatten_keys(bounds_table).items():
+    for key, value in flatten_keys(bounds_table, section="tune.bounds").items():
         name = f"tune.bounds.{key}"
         lo, hi = number_pair(value, name, "[low, high]")
         if not lo < hi:
