@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import subprocess
 import sys
 
@@ -145,3 +146,71 @@ def test_shipped_scenario_by_name_and_an_unknown_name(tmp_path) -> None:
     proc = heli("run", "fig99_nothing", "--out", str(tmp_path / "p"))
     assert proc.returncode == 2 and "no such file or shipped scenario" in proc.stderr
     assert not (tmp_path / "p").exists()
+
+
+def test_version_is_the_package_version() -> None:
+    import heli2dof
+
+    proc = heli("--version")
+    assert proc.returncode == 0 and proc.stdout.strip() == f"heli2dof {heli2dof.__version__}"
+
+
+@pytest.mark.parametrize(
+    ("given", "meant"), [("fig9_aibs_square", "fig09_aibs_square"), ("fig12_lqr", "fig12_lqr_mass")]
+)
+def test_a_misspelt_shipped_name_gets_a_did_you_mean(tmp_path, given, meant) -> None:
+    proc = heli("run", given, "--out", str(tmp_path / "o"))
+    assert proc.returncode == 2 and f"(did you mean {meant}?)" in proc.stderr
+    assert len(proc.stderr.splitlines()) == 1 and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("out", ["", "  "])
+@pytest.mark.parametrize("command", [["run", "fig06_ibs_square"], ["paper", "--quick"]])
+def test_an_empty_out_is_refused(tmp_path, command, out) -> None:
+    """``--out ""`` named the current folder and wrote into it."""
+    proc = heli(*command, "--out", out, cwd=tmp_path)
+    assert proc.returncode == 2 and proc.stderr.startswith("error: --out must name a folder")
+    assert len(proc.stderr.splitlines()) == 1 and list(tmp_path.iterdir()) == []
+
+
+def test_readme_output_folders_are_git_ignored() -> None:
+    """Running README's commands in a clone leaves ``git status`` clean."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    folders = set(re.findall(r"--out (\w[\w-]*)/?", (root / "README.md").read_text()))
+    assert "paper-results" in folders
+    ignored = set((root / ".gitignore").read_text().split())
+    assert {f for f in folders if f"/{f}/" not in ignored} == set()
+
+
+OVERFLOWING = """
+duration_s = 2.0
+[reference.pitch]
+shape = "sine"
+amplitude_deg = 1e308
+"""
+
+
+def test_an_overflowing_run_writes_strict_json_and_flags_it(tmp_path) -> None:
+    """An amplitude of 1e308: the figure used to fail inside matplotlib, and the
+    overflowing RMS was written as Infinity (not JSON)."""
+    path = tmp_path / "huge.toml"
+    path.write_text(OVERFLOWING)
+    out = tmp_path / "out"
+    proc = heli("run", str(path), "--out", str(out))
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    assert "not finite" in proc.stdout
+    text = (out / "metrics.json").read_text()
+    metrics = json.loads(text, parse_constant=lambda c: pytest.fail(f"{c} in metrics.json"))
+    assert metrics["pitch"]["rms_error_deg"] is None
+    assert "pitch.rms_error_deg" in metrics["non_finite"]
+    assert 1e307 < metrics["pitch"]["max_error_deg"] < math.inf  # finite, so written
+    assert (out / "trajectory.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_finite_run_flags_nothing(tmp_path) -> None:
+    out = tmp_path / "out"
+    assert heli("run", "fig06_ibs_square", "--out", str(out)).returncode == 0
+    assert json.loads((out / "metrics.json").read_text())["non_finite"] == []

@@ -9,12 +9,14 @@ import math
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 from conftest import lagrangian_equations, symbolic_params
 from scipy.integrate import solve_ivp
 
+import heli2dof
 from heli2dof import parse_scenario, simulate
 from heli2dof.params import PlantParams
 
@@ -200,3 +202,33 @@ def test_sample_count_and_times_follow_the_conventions() -> None:
     result = simulate(scenario)
     assert result.t.size == round(1.234 / 0.01)
     np.testing.assert_array_equal(result.t, np.arange(123) * 0.01)
+
+
+@pytest.mark.parametrize(
+    ("given", "says"),
+    [
+        ({"duration_s": 1.0}, "parse_scenario"),
+        ("fig06_ibs_square", "load_scenario"),
+        (Path("fig06_ibs_square.toml"), "load_scenario"),
+        (None, "not NoneType"),
+    ],
+)
+def test_simulate_says_what_it_takes(given, says) -> None:
+    with pytest.raises(TypeError, match="simulate takes a heli2dof.Scenario") as err:
+        heli2dof.simulate(given)
+    assert says in str(err.value)
+
+
+def test_simulate_many_takes_any_iterable_and_refuses_one_scenario() -> None:
+    scenarios = [
+        parse_scenario({"duration_s": 0.5, "controller": {"pitch": p}}) for p in ("lqr", "ibs")
+    ]
+    from_generator = heli2dof.simulate_many(s for s in scenarios)
+    from_tuple = heli2dof.simulate_many(tuple(scenarios), workers=2)
+    for a, b, s in zip(from_generator, from_tuple, scenarios, strict=True):
+        np.testing.assert_array_equal(a.x, b.x)
+        np.testing.assert_array_equal(a.x, heli2dof.simulate(s).x)
+    with pytest.raises(TypeError, match="for one scenario, use heli2dof.simulate"):
+        heli2dof.simulate_many(scenarios[0])
+    with pytest.raises(TypeError, match="simulate_many takes a heli2dof.Scenario, not dict"):
+        heli2dof.simulate_many([{"duration_s": 1.0}])

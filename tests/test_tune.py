@@ -167,7 +167,7 @@ BAD = [
     ),
     (
         "a bound under two spellings",
-        OK.replace("[tune.bounds]\n", '[tune.bounds]\ncontroller.backstepping.c2 = [1.0, 3.0]\n'),
+        OK.replace("[tune.bounds]\n", "[tune.bounds]\ncontroller.backstepping.c2 = [1.0, 3.0]\n"),
         "tune.bounds.controller.backstepping.c2 is given twice",
     ),
     (

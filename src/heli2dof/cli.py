@@ -87,6 +87,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Simulate and run LQR+I, integral backstepping and adaptive integral "
         "backstepping on the Quanser 2-DOF Helicopter.",
     )
+    from heli2dof import __version__
+
+    parser.add_argument("--version", action="version", version=f"heli2dof {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
@@ -128,6 +131,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         args = build_parser().parse_args(argv)
+        if isinstance(getattr(args, "out", None), str) and not args.out.strip():
+            raise UsageError(f"--out must name a folder (got {args.out!r})")
         return args.handler(args)
     except (UsageError, ScenarioError, OutputError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -19,7 +19,7 @@ import difflib
 import math
 import numbers
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -495,12 +495,16 @@ def _table(value: Any, key: str) -> dict[str, Any]:
     return value
 
 
+def did_you_mean(word: str, choices: Iterable[str], prefix: str = "") -> str:
+    """`` (did you mean PREFIXCHOICE?)`` for the choice closest to ``word``, or ``""``."""
+    close = difflib.get_close_matches(word, list(choices), n=1)
+    return f" (did you mean {prefix}{close[0]}?)" if close else ""
+
+
 def _check_keys(table: Mapping[str, Any], allowed: set[str] | tuple[str, ...], prefix: str) -> None:
     for k in table:
         if k not in allowed:
-            close = difflib.get_close_matches(k, list(allowed), n=1)
-            hint = f" (did you mean {prefix}{close[0]}?)" if close else ""
-            raise ScenarioError(f"unknown key {prefix}{k}{hint}")
+            raise ScenarioError(f"unknown key {prefix}{k}{did_you_mean(k, allowed, prefix)}")
 
 
 def _numbers(
@@ -749,12 +753,13 @@ def load_scenario(path: str | Path) -> Scenario:
     ScenarioError
         For a missing or malformed file, or any invalid value (the message names the key).
     """
-    from heli2dof.experiments import resolve_scenario_path
+    from heli2dof.experiments import resolve_scenario_path, shipped_scenarios
 
     given = Path(path)
     path = resolve_scenario_path(path)
     if not path.exists() and given.suffix == "" and len(given.parts) == 1:
+        hint = did_you_mean(str(given), shipped_scenarios())
         raise ScenarioError(
-            f"{given}: no such file or shipped scenario ('heli2dof scenarios' lists them)"
+            f"{given}: no such file or shipped scenario{hint} ('heli2dof scenarios' lists them)"
         )
     return parse_scenario(read_toml(path), name=path.stem)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
@@ -104,19 +106,41 @@ def allocate_outputs(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
     return np.empty((n, 4)), np.empty((n, 2)), np.empty((n, 2)), np.zeros((n, 2), dtype=np.bool_)
 
 
+def require_scenario(scenario: object, what: str = "simulate") -> Scenario:
+    """``scenario`` if it is a :class:`Scenario`, else a TypeError that says how to make one."""
+    if isinstance(scenario, Scenario):
+        return scenario
+    if isinstance(scenario, Mapping):
+        how = "heli2dof.parse_scenario(mapping) makes one from a TOML-shaped mapping"
+    elif isinstance(scenario, str | Path):
+        how = "heli2dof.load_scenario(path_or_name) reads one from a file or a shipped name"
+    else:
+        how = "make one with heli2dof.load_scenario(path_or_name) or heli2dof.parse_scenario"
+    raise TypeError(f"{what} takes a heli2dof.Scenario, not {type(scenario).__name__}: {how}")
+
+
 def simulate(scenario: Scenario) -> SimulationResult:
     """Simulate one scenario.
 
     Parameters
     ----------
     scenario : Scenario
-        A validated scenario (:func:`heli2dof.load_scenario`).
+        A validated scenario (:func:`heli2dof.load_scenario` from a file or a
+        shipped name, :func:`heli2dof.parse_scenario` from a mapping, or
+        ``heli2dof.Scenario(...)``).
 
     Returns
     -------
     SimulationResult
         The immutable record of the run, with its metrics.
+
+    Raises
+    ------
+    TypeError
+        For anything but a :class:`~heli2dof.scenario.Scenario` (a dict, a name
+        or a path), saying which function makes one.
     """
+    scenario = require_scenario(scenario)
     inputs = kernel_inputs(scenario)
     outputs = allocate_outputs(scenario.n_samples)
     n_rows, div_step = run_closed_loop(*inputs, *outputs)

@@ -11,7 +11,8 @@ result is bitwise identical to :func:`heli2dof.simulate` of the same scenario.
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -19,7 +20,13 @@ from numba import prange
 
 from heli2dof.engine.kernel import run_closed_loop
 from heli2dof.engine.result import SimulationResult
-from heli2dof.engine.simulate import KernelInputs, allocate_outputs, kernel_inputs, simulate
+from heli2dof.engine.simulate import (
+    KernelInputs,
+    allocate_outputs,
+    kernel_inputs,
+    require_scenario,
+    simulate,
+)
 from heli2dof.jit import compiled_parallel
 from heli2dof.scenario import Scenario
 
@@ -124,15 +131,16 @@ def default_workers() -> int:
 
 
 def simulate_many(
-    scenarios: Sequence[Scenario], workers: int | None = None
+    scenarios: Iterable[Scenario], workers: int | None = None
 ) -> list[SimulationResult]:
     """Simulate many scenarios on all local cores.
 
     Parameters
     ----------
-    scenarios : sequence of Scenario
-        Validated scenarios; they may differ in every respect (laws, durations,
-        sample times, parameter changes, disturbances).
+    scenarios : iterable of Scenario
+        Validated scenarios (a list, a tuple, a generator, ...); they may differ in
+        every respect (laws, durations, sample times, parameter changes,
+        disturbances).
     workers : int, optional
         Threads of the compiled parallel loop; all local cores by default. With one
         (or one scenario) the runs go through :func:`heli2dof.simulate` in turn, which
@@ -148,6 +156,12 @@ def simulate_many(
         isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
     ):
         raise ValueError(f"workers must be a positive whole number or None (got {workers!r})")
+    if isinstance(scenarios, Scenario | Mapping | str | Path):
+        raise TypeError(
+            "simulate_many takes an iterable of heli2dof.Scenario (for one scenario, "
+            f"use heli2dof.simulate), not {type(scenarios).__name__}"
+        )
+    scenarios = [require_scenario(s, "simulate_many") for s in scenarios]
     n_threads = min(workers or default_workers(), numba.config.NUMBA_NUM_THREADS, len(scenarios))
     if n_threads <= 1:
         return [simulate(s) for s in scenarios]

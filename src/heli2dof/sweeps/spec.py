@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from heli2dof.scenario import Scenario, ScenarioError, parse_scenario, read_toml
+from heli2dof.scenario import Scenario, ScenarioError, did_you_mean, parse_scenario, read_toml
 
 EXAMPLE = """\
 base = "NAME-or-path.toml"   # a shipped scenario name or a path (relative to this file)
@@ -405,7 +405,7 @@ def _parse_random(
 
 def resolve_base(value: Any, folder: Path) -> Path:
     """A sweep's ``base``: a path relative to the sweep file's folder, or a shipped name."""
-    from heli2dof.experiments import resolve_scenario_path
+    from heli2dof.experiments import resolve_scenario_path, shipped_scenarios
 
     if not isinstance(value, str):
         raise ScenarioError(f"base must be a scenario name or path (got {_fmt(value)})")
@@ -416,7 +416,7 @@ def resolve_base(value: Any, folder: Path) -> Path:
     if not shipped.exists():
         raise ScenarioError(
             f"base = {value!r}: no such file beside the sweep file, and no shipped scenario "
-            "of that name (see heli2dof scenarios)"
+            f"of that name{did_you_mean(value, shipped_scenarios())} (see heli2dof scenarios)"
         )
     return shipped
 
