@@ -1,4 +1,4 @@
-"""Core timing goals of issue 2, measured side by side in one run.
+"""Core timing goals, measured side by side in one run.
 
 1. A 60 s run (step 1 ms, sample 50 ms, adaptive pitch + LQR yaw) through
    ``heli2dof.simulate`` after warm-up, against the same loop hand-written as one
@@ -166,7 +166,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as d:
         cold = first_run(d)
     lines = [
-        "# Core performance (issue 2)",
+        "# Core performance",
         "",
         "Measured by `python benchmarks/bench_core.py` on this machine (2 cores, shared);",
         "60 s run, step 1 ms, sample time 50 ms, adaptive pitch + LQR yaw, square reference.",

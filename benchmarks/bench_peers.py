@@ -395,7 +395,7 @@ def ratio(a: float, b: float) -> str:
 
 
 def goals(p: dict, c: dict) -> list[str]:
-    """The issue's two timing goals, against what was measured."""
+    """The two timing goals, against what was measured."""
     sim = p["simulate_1ms"]["best"]
     per_run = c["no_plots"]["best"] / SWEEP_RUNS
     median = c["no_plots"]["median"] / SWEEP_RUNS
@@ -411,7 +411,7 @@ def goals(p: dict, c: dict) -> list[str]:
         heli = level["heli2dof"]
         lines.append(
             f"  - {eps:g} rad: {ratio(pc, heli['seconds'])}x `simulate` at its matched setting "
-            f"({heli['label']}), {ratio(pc, sim)}x `simulate` at the issue's 1 ms step."
+            f"({heli['label']}), {ratio(pc, sim)}x `simulate` at the default 1 ms step."
         )
     return lines
 
@@ -421,7 +421,7 @@ def report(p: dict, s: dict, c: dict, load: tuple[float, float]) -> str:
     prof = c["profile"]
     rest = prof["main"] - sum(prof[k] for k in STEPS_TIMED)
     lines = [
-        "# Benchmarks: heli2dof against its peers, and at scale (issue 4)",
+        "# Benchmarks: heli2dof against its peers, and at scale",
         "",
         "Measured side by side by one run of `python benchmarks/bench_peers.py` on this",
         f"machine (2 cores, shared with other work: load average {load[0]:.2f} at the start,",
@@ -463,7 +463,7 @@ def report(p: dict, s: dict, c: dict, load: tuple[float, float]) -> str:
     for eps, level in p["levels"].items():
         matched_heli = level["heli2dof"]["seconds"]
         lines.append(
-            f"| {eps:g} | heli2dof.simulate | RK4 step 1 ms (the issue's) "
+            f"| {eps:g} | heli2dof.simulate | RK4 step 1 ms (the default) "
             f"| {p['rk4_error_1ms']:.1e} | {ms(sim)} | {ratio(sim, matched_heli)} | 1 |"
         )
         for tool, r in level.items():

@@ -214,3 +214,19 @@ def test_a_finite_run_flags_nothing(tmp_path) -> None:
     out = tmp_path / "out"
     assert heli("run", "fig06_ibs_square", "--out", str(out)).returncode == 0
     assert json.loads((out / "metrics.json").read_text())["non_finite"] == []
+
+
+def test_user_documents_name_no_internal_issue() -> None:
+    """README and docs/ are for users; the tracker's issue numbers mean nothing to them."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    pattern = re.compile(r"\bissues?\b\s*#?\s*\d+|\bthe issue'?s?\b", re.IGNORECASE)
+    found = [
+        f"{path.name}:{n}: {line.strip()}"
+        for path in [root / "README.md", *sorted((root / "docs").glob("*.md"))]
+        for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1)
+        if pattern.search(line)
+    ]
+    assert found == []

@@ -3,8 +3,9 @@
 Every pitch/yaw law pairing is run through ``heli2dof.simulate(load_scenario(path))``
 (and a few through the ``heli2dof run`` CLI) on scenario files written here, and
 ``trajectory.csv`` is compared column by column with ``tests/reference_impl.py``,
-which is written from issue 2's conventions only.  States must agree to 1e-4 rad
-(rad/s); tolerances are never to be loosened to make a disagreement pass.
+which is written from the documented conventions only.  States must agree to 1e-9 rad
+(rad/s), where the two agree to about 1e-13; tolerances are never to be loosened to
+make a disagreement pass.
 """
 
 from __future__ import annotations
@@ -23,18 +24,21 @@ import reference_impl as ref  # noqa: E402
 
 import heli2dof  # noqa: E402
 
-# Absolute tolerances per column.
+# Absolute tolerances per column. Measured worst disagreement over every scenario
+# here: states 6.5e-14 rad (rad/s), voltages 3.6e-13 V, mass estimate 4.2e-14 kg,
+# references and times 0. The tolerances leave rounding room (the two sides order
+# their floating-point operations differently) but no room for a bug.
 TOL = {
-    "t_s": 1e-9,
-    "pitch_rad": 1e-4,
-    "yaw_rad": 1e-4,
-    "pitch_rate_rad_s": 1e-4,
-    "yaw_rate_rad_s": 1e-4,
-    "pitch_ref_rad": 1e-9,
-    "yaw_ref_rad": 1e-9,
-    "v_pitch_V": 1e-3,
-    "v_yaw_V": 1e-3,
-    "mass_hat_kg": 1e-5,
+    "t_s": 1e-12,
+    "pitch_rad": 1e-9,
+    "yaw_rad": 1e-9,
+    "pitch_rate_rad_s": 1e-9,
+    "yaw_rate_rad_s": 1e-9,
+    "pitch_ref_rad": 1e-12,
+    "yaw_ref_rad": 1e-12,
+    "v_pitch_V": 1e-8,
+    "v_yaw_V": 1e-8,
+    "mass_hat_kg": 1e-9,
     "mass_true_kg": 1e-12,
 }
 

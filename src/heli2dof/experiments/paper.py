@@ -290,7 +290,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--quick",
         action="store_true",
-        help="a coarse study (sample times 5 and 50 ms, gamma 1 and 10) for a first look; "
-        "the figures and tables are the same",
+        help="a coarse study (sample times 5 and 50 ms, gamma 1 and 10) for a first look: "
+        "Figs. 6-16 and their metrics are the same, the study's findings cover only that "
+        "grid (no stable gamma at 50 ms among 1 and 10, no fig09 variant)",
     )
     parser.set_defaults(handler=_cmd_paper)
