@@ -144,3 +144,143 @@ def test_printed_law_does_not_identify_the_mass(law: str) -> None:
     else:
         assert outcome.final_mass_hat_kg == scenario.controller.adaptation.mass_min_kg
         assert not outcome.identified(0.5)
+
+
+# --------------------------------------------------------------------------- the findings
+# The numbers docs/paper.md states that do not hang on the printed adaptive loop's
+# chaos: LQR and IBS runs, the 2 ms redraw (a settled loop), and the study's counts.
+# Tolerances are the rounding of the document unless said otherwise.
+
+DOC_ROUNDING_DEG = 0.005
+"""docs/paper.md gives RMS errors to two decimals."""
+
+
+def metric(rows: list[dict[str, str]], run: str, window: str, column: str) -> float:
+    (row,) = [r for r in rows if r["run"] == run and r["window"] == window]
+    return float(row[column]) if row[column] != "" else float("nan")
+
+
+@pytest.mark.parametrize(
+    ("run", "window", "doc_deg"),
+    [
+        ("fig06_ibs_square", "after 5 s", 3.51),
+        ("fig07_ibs_sawtooth", "after 5 s", 2.21),
+        ("fig08_ibs_sine", "after 5 s", 0.23),
+        ("fig09_lqr_square", "change at 30 s", 10.44),
+        ("fig10_lqr_sawtooth", "change at 30 s", 10.87),
+        ("fig11_lqr_sine", "change at 30 s", 10.32),
+        ("fig12_lqr_mass", "after 5 s", 3.82),
+        ("fig14_lqr_push", "push at 30 s", 1.70),
+        ("fig16_lqr_pen", "change at 30 s", 0.33),
+    ],
+)
+def test_lqr_and_ibs_errors_are_those_the_document_states(paper_out, run, window, doc_deg):
+    rows = read_csv(paper_out / "metrics.csv")
+    assert metric(rows, run, window, "pitch_rms_deg") == pytest.approx(
+        doc_deg, abs=DOC_ROUNDING_DEG
+    )
+
+
+def test_lqr_after_the_mass_step_is_slow_to_settle(paper_out) -> None:
+    """docs/paper.md: on the sine its error reaches 20.2 deg; it needs 8.5 s (sawtooth)
+    to more than 10 s (square, sine) to come back within 1 deg."""
+    rows = read_csv(paper_out / "metrics.csv")
+    window = "change at 30 s"
+    assert metric(rows, "fig11_lqr_sine", window, "pitch_max_deg") == pytest.approx(20.2, abs=0.05)
+    assert metric(rows, "fig10_lqr_sawtooth", window, "pitch_settling_s") == pytest.approx(
+        8.5, abs=0.05
+    )
+    for run in ("fig09_lqr_square", "fig11_lqr_sine"):
+        assert np.isnan(metric(rows, run, window, "pitch_settling_s"))
+
+
+def test_the_printed_adaptive_loop_is_about_twice_as_far_off_as_lqr(paper_out) -> None:
+    """The conclusion, not the chaotic numbers: AIBS worse than LQR by a wide margin
+    (docs/paper.md: about twice) in all six comparisons."""
+    rows = read_csv(paper_out / "metrics.csv")
+    pairs = [
+        ("fig09_aibs_square", "fig09_lqr_square", "change at 30 s"),
+        ("fig10_aibs_sawtooth", "fig10_lqr_sawtooth", "change at 30 s"),
+        ("fig11_aibs_sine", "fig11_lqr_sine", "change at 30 s"),
+        ("fig12_aibs_mass", "fig12_lqr_mass", "after 5 s"),
+        ("fig13_aibs_push", "fig14_lqr_push", "push at 30 s"),
+        ("fig15_aibs_pen", "fig16_lqr_pen", "change at 30 s"),
+    ]
+    for aibs, lqr, window in pairs:
+        a = metric(rows, aibs, window, "pitch_rms_deg")
+        b = metric(rows, lqr, window, "pitch_rms_deg")
+        assert a > 1.5 * b, (aibs, a, b)
+
+
+def test_the_2ms_redraw_makes_the_claim_hold() -> None:
+    """docs/paper.md: at 2 ms AIBS's pitch RMS error in the 10 s after the step is
+    2.53 deg against LQR's 10.36 deg, the estimate ends at 2.500 kg, and AIBS settles
+    within 1 deg 1.4 s after the step while LQR does not within 10 s."""
+    from heli2dof import load_scenario
+    from heli2dof.metrics import window_metrics
+
+    def after_step(name: str):
+        result = simulate(load_scenario(name).replace(sample_time_s=0.002))
+        return result, window_metrics(result, 30.0, 40.0, settling=True)["pitch"]
+
+    aibs_run, aibs = after_step("fig09_aibs_square")
+    _, lqr = after_step("fig09_lqr_square")
+    assert aibs["rms_error_deg"] == pytest.approx(2.53, abs=DOC_ROUNDING_DEG)
+    assert lqr["rms_error_deg"] == pytest.approx(10.36, abs=DOC_ROUNDING_DEG)
+    assert aibs_run.mass_hat[-1] == pytest.approx(2.5, abs=0.0005)
+    assert aibs["settling_s"] == pytest.approx(1.4, abs=0.05)
+    assert np.isnan(lqr["settling_s"])
+
+
+@pytest.fixture(scope="module")
+def study() -> list[st.StudyOutcome]:
+    return st.run_study(st.study_cases())
+
+
+def test_the_studys_counts_are_those_the_document_states(study) -> None:
+    """336 runs, none diverged; the printed law (21) identifies the mass in 0 of its
+    96 cases (median estimate 0.50 kg) and settles in 48; the corrected law's misses
+    are its oscillating cases (81 of 96 identified, median 2.50 kg)."""
+    from heli2dof.experiments.report import IDENTIFIED_TOLERANCE
+
+    assert len(study) == 336 and all(o.diverged_at_s is None for o in study)
+    printed = st.select(study, law="paper", limits=True)
+    assert len(printed) == 96
+    assert sum(o.identified(IDENTIFIED_TOLERANCE) for o in printed) == 0
+    assert sum(o.stable for o in printed) == 48
+    assert np.median([o.final_mass_hat_kg for o in printed]) == pytest.approx(0.5, abs=0.005)
+    corrected = st.select(study, law="corrected", limits=True)
+    identified = [o.identified(IDENTIFIED_TOLERANCE) for o in corrected]
+    assert len(corrected) == 96
+    assert all(i for o, i in zip(corrected, identified, strict=True) if o.stable)
+    # An oscillating case's final estimate is wherever the chaotic swing leaves it;
+    # one may land within 2 % of the truth by chance, so the count may move by that.
+    assert sum(identified) == pytest.approx(81, abs=2)
+    assert np.median([o.final_mass_hat_kg for o in corrected]) == pytest.approx(2.5, abs=0.005)
+
+
+def test_the_studys_stability_findings_are_those_the_document_states(study) -> None:
+    """Largest gamma stable at 50 ms: 0.1 (gamma = 1 too on the sine from 0 deg);
+    every case with gamma Ts up to 0.02 s settled, the smallest that did not is
+    0.03 s; with gamma = 10 the claim holds at 1 and 2 ms."""
+    limited = {"limits": True, "law": "corrected"}
+    lqr = st.baselines(study)
+
+    def stable(o: st.StudyOutcome) -> bool:
+        return o.stable
+
+    def beats(o: st.StudyOutcome) -> bool:
+        return st.beats_lqr(o, lqr)
+
+    assert st.passing_values(study, "gamma", stable, sample_time_s=0.05, **limited) == [0.1]
+    sine_level = st.passing_values(
+        study, "gamma", stable, sample_time_s=0.05, reference="sine", start_deg=0.0, **limited
+    )
+    assert sine_level == [0.1, 1.0]
+    assert st.passing_values(study, "gamma", beats, sample_time_s=0.05, **limited) == []
+    assert st.passing_values(study, "sample_time_s", beats, gamma=10.0, **limited) == [
+        0.001,
+        0.002,
+    ]
+    bound, first = st.gamma_ts_bound(study, **limited)
+    assert (bound, first) == (pytest.approx(0.02), pytest.approx(0.03))
