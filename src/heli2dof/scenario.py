@@ -388,24 +388,13 @@ def _check_sensor(sensor: SensorSpec) -> None:
 
 
 def _check_timing(s: Scenario) -> None:
-    """Step, sample time and duration: each named when it is the cause."""
+    """Step, sample time and duration: the message names the key that is the cause."""
     for key in ("duration_s", "step_s", "sample_time_s"):
         _check_number(getattr(s, key), key, _positive)
-    ratio = s.sample_time_s / s.step_s
-    if ratio < 1 - 1e-9:
+    if s.step_s > s.sample_time_s * (1 + 1e-9):
         raise ScenarioError(
             f"step_s must not be longer than sample_time_s "
             f"(got step_s = {s.step_s:g}, sample_time_s = {s.sample_time_s:g})"
-        )
-    if ratio > MAX_COUNT:
-        raise ScenarioError(
-            f"step_s is too small: sample_time_s / step_s = {ratio:.3g} RK4 steps per sample, "
-            f"at most {MAX_COUNT:.0e} (got step_s = {s.step_s:g})"
-        )
-    if abs(ratio - round(ratio)) > 1e-9 * ratio:
-        raise ScenarioError(
-            f"sample_time_s must be a whole multiple of step_s "
-            f"(got {s.sample_time_s:g} / {s.step_s:g} = {ratio:g})"
         )
     samples = s.duration_s / s.sample_time_s
     if samples > MAX_COUNT:
@@ -414,7 +403,22 @@ def _check_timing(s: Scenario) -> None:
             f"(got {samples:.3g})"
         )
     if s.n_samples < 1:
-        raise ScenarioError(f"duration_s must be at least one sample_time_s (got {s.duration_s:g})")
+        raise ScenarioError(
+            f"duration_s must be at least one sample_time_s "
+            f"(got duration_s = {s.duration_s:g}, sample_time_s = {s.sample_time_s:g})"
+        )
+    ratio = s.sample_time_s / s.step_s
+    if ratio > MAX_COUNT:
+        raise ScenarioError(
+            f"step_s is too small: sample_time_s / step_s = {ratio:.3g} RK4 steps per sample, "
+            f"at most {MAX_COUNT:.0e} (got step_s = {s.step_s:g} for sample_time_s = "
+            f"{s.sample_time_s:g})"
+        )
+    if abs(ratio - round(ratio)) > 1e-9 * ratio:
+        raise ScenarioError(
+            f"sample_time_s must be a whole multiple of step_s "
+            f"(got {s.sample_time_s:g} / {s.step_s:g} = {ratio:g})"
+        )
 
 
 def check_scenario(s: Scenario) -> None:
