@@ -5,7 +5,9 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+import warnings
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -333,3 +335,51 @@ def test_singular_thrust_matrix_is_refused_for_two_backstepping_axes() -> None:
     with pytest.raises(ScenarioError, match="thrust matrix .* is singular"):
         parse_scenario({"plant": singular, "controller": {"pitch": "ibs", "yaw": "ibs"}})
     parse_scenario({"plant": singular, "controller": {"pitch": "ibs", "yaw": "lqr"}})
+
+
+@pytest.mark.parametrize(
+    "data",
+    [
+        {"plant": {"change": [{"t_s": 1e300, "mass_kg": 2.0}]}},
+        {"disturbance": [{"t_s": 1e300}]},
+        {"disturbance": [{"t_s": 0.0, "duration_s": 1e308, "pitch_torque_Nm": 0.1}]},
+    ],
+)
+def test_events_far_beyond_the_run_are_accepted_and_never_happen(data) -> None:
+    """Found by the fuzz: their step indices overflowed int64 (a traceback)."""
+    run = heli2dof.simulate(parse_scenario({"duration_s": 0.2, **data}))
+    plain = heli2dof.simulate(parse_scenario({"duration_s": 0.2}))
+    pushed = "pitch_torque_Nm" in str(data)
+    assert np.array_equal(run.x, plain.x) != pushed
+
+
+@pytest.mark.parametrize(
+    "reference",
+    [
+        {"shape": "sine", "period_s": 5e-324},
+        {"shape": "square", "prefilter_rad_s": 1e308},
+        {"shape": "sine", "amplitude_deg": 1e308, "period_s": 1e-3},
+    ],
+)
+def test_a_reference_that_overflows_is_refused_naming_it(reference) -> None:
+    """Found by the fuzz: NaN references from finite values ran (with numpy warnings)."""
+    scenario = parse_scenario({"duration_s": 0.2, "reference": {"yaw": reference}})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ScenarioError, match=r"^reference\.yaw: the reference .* overflow"):
+            heli2dof.simulate(scenario)
+
+
+@pytest.mark.parametrize(
+    ("mass", "arm", "message"),
+    [
+        (1e308, 1e10, "l_cm_m must be finite"),
+        (1.0, -0.5, "l_cm_m must be positive"),
+    ],
+)
+def test_a_change_that_leaves_an_invalid_plant_is_refused_naming_it(mass, arm, message) -> None:
+    change = {"t_s": 0.1, "added_mass_kg": mass, "added_mass_arm_m": arm}
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario({"plant": {"change": [{"t_s": 0.05, "mass_kg": 2.0}, change]}})
+    assert str(err.value).startswith("plant.change[1]: the plant after this change has")
+    assert message in str(err.value)

@@ -85,9 +85,11 @@ def reference_samples(spec: ReferenceSpec, n_samples: int, ts: float) -> np.ndar
     Returns
     -------
     ndarray, shape (n_samples, 3)
+        Not finite where the spec's numbers overflow (e.g. a period of 1e-320 s).
     """
     t = np.arange(n_samples) * ts
-    raw = reference_signal(spec, t)
-    if spec.prefilter_rad_s > 0:
-        return prefilter(raw[:, 0], spec.prefilter_rad_s, ts)
+    with np.errstate(all="ignore"):  # extreme specs overflow: the caller checks finiteness
+        raw = reference_signal(spec, t)
+        if spec.prefilter_rad_s > 0:
+            return prefilter(raw[:, 0], spec.prefilter_rad_s, ts)
     return raw

@@ -235,6 +235,35 @@ class Scenario:
         """The controller's belief (see :class:`ControllerSpec`)."""
         return self.controller.belief(self.plant)
 
+    def plants_in_force(self) -> tuple[PlantParams, ...]:
+        """The true plant from the start and after each change, in time order.
+
+        Changes accumulate: each starts from the plant in force before it, sets
+        the listed values, then adds its point mass
+        (:func:`~heli2dof.model.point_mass.add_point_mass`).
+
+        Raises
+        ------
+        ScenarioError
+            When a change leaves a parameter invalid (a point mass that overflows
+            l_cm, or moves the centre of mass behind the pivot), naming the change.
+        """
+        from heli2dof.model.point_mass import add_point_mass
+
+        plants = [self.plant]
+        for i, change in enumerate(self.changes):
+            try:
+                current = plants[-1].replace(**change.values)
+                if change.added_mass_kg:
+                    arm = change.added_mass_arm_m
+                    current = add_point_mass(current, change.added_mass_kg, arm)
+            except ParameterError as exc:
+                raise ScenarioError(
+                    f"plant.change[{i}]: the plant after this change has {exc}"
+                ) from None
+            plants.append(current)
+        return tuple(plants)
+
     def replace(self, **changes: Any) -> Scenario:
         """Return a copy with top-level fields changed, validated like any scenario."""
         return dataclasses.replace(self, **changes)
@@ -452,6 +481,7 @@ def check_scenario(s: Scenario) -> None:
         _check_parameters(change.values, key)
         _check_number(change.added_mass_kg, f"{key}.added_mass_kg", _nonnegative)
         _check_number(change.added_mass_arm_m, f"{key}.added_mass_arm_m")
+    s.plants_in_force()
     _check_sequence(s.disturbances, Disturbance, "disturbance")
     for i, d in enumerate(s.disturbances):
         _check_record(

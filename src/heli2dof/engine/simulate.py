@@ -12,34 +12,29 @@ import numpy as np
 from heli2dof.controllers.pair import ControllerPair
 from heli2dof.engine.kernel import run_closed_loop
 from heli2dof.engine.result import SimulationResult
-from heli2dof.model.point_mass import add_point_mass
 from heli2dof.references import reference_samples
-from heli2dof.scenario import Scenario
+from heli2dof.scenario import Scenario, ScenarioError
 from heli2dof.sensors import sensor_arrays
 
 _INDEX_TOL = 1e-6
 """A time within this many RK4 steps below a step's start counts as that step."""
 
+NEVER_STEP = 2**62
+"""The index given to a time no run reaches (a run has at most 1e16 RK4 steps)."""
+
 
 def step_index(t_s: float, step_s: float) -> int:
-    """Index of the first RK4 step that starts at or after ``t_s`` (s)."""
-    return max(0, math.ceil(t_s / step_s - _INDEX_TOL))
+    """Index of the first RK4 step that starts at or after ``t_s`` (s), at most
+    :data:`NEVER_STEP` (so that a time far beyond the run fits an int64)."""
+    steps = t_s / step_s - _INDEX_TOL
+    return max(0, math.ceil(steps)) if steps < NEVER_STEP else NEVER_STEP
 
 
 def parameter_schedule(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """True parameter vectors and the RK4 step index from which each applies.
-
-    Changes accumulate in time order: each starts from the parameters in force
-    before it, sets the listed values, then adds its point mass.
-    """
-    current = scenario.plant
-    rows, starts = [current.to_array()], [0]
-    for change in scenario.changes:
-        current = current.replace(**change.values)
-        if change.added_mass_kg:
-            current = add_point_mass(current, change.added_mass_kg, change.added_mass_arm_m)
-        rows.append(current.to_array())
-        starts.append(step_index(change.t_s, scenario.step_s))
+    """True parameter vectors (:meth:`~heli2dof.scenario.Scenario.plants_in_force`)
+    and the RK4 step index from which each applies."""
+    rows = [plant.to_array() for plant in scenario.plants_in_force()]
+    starts = [0, *(step_index(change.t_s, scenario.step_s) for change in scenario.changes)]
     return np.array(rows), np.array(starts, dtype=np.int64)
 
 
@@ -78,6 +73,13 @@ def kernel_inputs(scenario: Scenario) -> KernelInputs:
         ],
         axis=1,
     )
+    for axis, values in zip(("pitch", "yaw"), refs.transpose(1, 0, 2), strict=True):
+        if not np.all(np.isfinite(values)):
+            k = int(np.argmax(~np.all(np.isfinite(values), axis=1)))
+            raise ScenarioError(
+                f"reference.{axis}: the reference or its derivatives overflow at t = "
+                f"{k * ts:g} s (amplitude_deg, period_s or prefilter_rad_s too extreme)"
+            )
     ctrl = ControllerPair(scenario.controller, scenario.plant, ts)
     s_cfg, s_state, noise = sensor_arrays(scenario.sensor, x0, ts, n)
     return KernelInputs(
