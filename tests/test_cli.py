@@ -230,3 +230,12 @@ def test_user_documents_name_no_internal_issue() -> None:
         if pattern.search(line)
     ]
     assert found == []
+
+
+def test_out_under_a_file_names_the_file(tmp_path) -> None:
+    """It said "(File exists)", which names nothing."""
+    (tmp_path / "notes").write_text("keep me")
+    proc = heli("run", "fig06_ibs_square", "--out", str(tmp_path / "notes" / "sub" / "out"))
+    assert proc.returncode == 2 and len(proc.stderr.splitlines()) == 1
+    assert f"{tmp_path / 'notes'} is a file, not a folder" in proc.stderr
+    assert (tmp_path / "notes").read_text() == "keep me"

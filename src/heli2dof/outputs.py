@@ -28,6 +28,9 @@ def staged_output(out_dir: str | Path) -> Iterator[Path]:
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise OutputError(f"--out {out} exists and is not a folder")
+    blocking = next((p for p in out.parents if p.exists() and not p.is_dir()), None)
+    if blocking is not None:
+        raise OutputError(f"--out {out}: {blocking} is a file, not a folder")
     parent = out.resolve().parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
