@@ -10,11 +10,13 @@ from typing import NamedTuple
 import numpy as np
 
 from heli2dof.controllers.pair import ControllerPair
-from heli2dof.engine.kernel import run_closed_loop
 from heli2dof.engine.result import SimulationResult
 from heli2dof.references import reference_samples
-from heli2dof.scenario import Scenario, ScenarioError
+from heli2dof.scenario import ControllerSpec, Scenario, ScenarioError
 from heli2dof.sensors import sensor_arrays
+
+PLACEHOLDER = ControllerSpec(pitch="open_loop", yaw="open_loop")
+"""The built-in arrays of a scenario whose controller is a class (never run)."""
 
 _INDEX_TOL = 1e-6
 """A time within this many RK4 steps below a step's start counts as that step."""
@@ -80,7 +82,10 @@ def kernel_inputs(scenario: Scenario) -> KernelInputs:
                 f"reference.{axis}: the reference or its derivatives overflow at t = "
                 f"{k * ts:g} s (amplitude_deg, period_s or prefilter_rad_s too extreme)"
             )
-    ctrl = ControllerPair(scenario.controller, scenario.plant, ts)
+    # a controller class runs outside the compiled laws: their arrays are then a
+    # placeholder (open loop) that no sample reads
+    spec = PLACEHOLDER if scenario.controller.is_class else scenario.controller
+    ctrl = ControllerPair(spec, scenario.plant, ts)
     s_cfg, s_state, noise = sensor_arrays(scenario.sensor, x0, ts, n)
     return KernelInputs(
         x0=x0,
@@ -141,9 +146,11 @@ def simulate(scenario: Scenario) -> SimulationResult:
     TypeError
         For anything but a :class:`~heli2dof.scenario.Scenario` (a dict, a name
         or a path), saying which function makes one.
+    ControllerError
+        When a controller class cannot be built or fails at a sample.
     """
-    scenario = require_scenario(scenario)
-    inputs = kernel_inputs(scenario)
-    outputs = allocate_outputs(scenario.n_samples)
-    n_rows, div_step = run_closed_loop(*inputs, *outputs)
-    return SimulationResult.from_kernel(scenario, inputs.refs, outputs, n_rows, div_step)
+    from heli2dof.engine.loop import ClosedLoop  # the loop builds on this module
+
+    loop = ClosedLoop(require_scenario(scenario))
+    loop.run()
+    return loop.result()
