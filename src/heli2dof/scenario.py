@@ -82,7 +82,9 @@ class Disturbance:
     yaw_torque_Nm: float = 0.0
 
 
-REFERENCE_SHAPES = ("constant", "square", "sine", "sawtooth")
+REFERENCE_SHAPES = ("constant", "square", "sine", "sawtooth", "multisine")
+MAX_HARMONICS = 1000
+"""Upper bound on a multisine's harmonics."""
 
 
 @dataclass(frozen=True)
@@ -91,7 +93,8 @@ class ReferenceSpec:
 
     ``prefilter_rad_s > 0`` passes the signal through a critically damped
     second-order filter of that natural frequency (rad/s), which gives smooth
-    r' and r'' for square waves; 0 (the default) turns it off.
+    r' and r'' for square waves; 0 (the default) turns it off. ``harmonics`` is the
+    number of harmonics of ``1 / period_s`` in a ``multisine``.
     """
 
     shape: str = "constant"
@@ -99,6 +102,7 @@ class ReferenceSpec:
     period_s: float = 20.0
     offset_deg: float = 0.0
     prefilter_rad_s: float = 0.0
+    harmonics: int = 8
 
 
 @dataclass(frozen=True)
@@ -515,6 +519,10 @@ def check_scenario(s: Scenario) -> None:
         rules = {"period_s": _positive, "prefilter_rad_s": _nonnegative}
         _check_record(spec, ReferenceSpec, key, rules)
         _string(spec.shape, f"{key}.shape", REFERENCE_SHAPES)
+        if isinstance(spec.harmonics, bool) or not isinstance(spec.harmonics, numbers.Integral):
+            raise ScenarioError(f"{key}.harmonics must be a whole number (got {spec.harmonics})")
+        if not 1 <= spec.harmonics <= MAX_HARMONICS:
+            raise ScenarioError(f"{key}.harmonics must be 1-{MAX_HARMONICS} (got {spec.harmonics})")
     _check_controller(s.controller, s.plant)
     _check_sensor(s.sensor)
 
@@ -635,8 +643,11 @@ _TOP_KEYS = (
 def _parse_reference(table: Any, key: str) -> ReferenceSpec:
     table = dict(_table(table, key))
     shape = table.pop("shape", "constant")
+    kw = {"shape": shape}
+    if "harmonics" in table:
+        kw["harmonics"] = _integer(table.pop("harmonics"), f"{key}.harmonics")
     spec = _numbers(table, ReferenceSpec, key + ".")
-    return dataclasses.replace(spec, shape=shape)
+    return dataclasses.replace(spec, **kw)
 
 
 def _parse_plant(table: Any) -> tuple[PlantParams, tuple[PlantChange, ...]]:
