@@ -1,17 +1,18 @@
 """Random scenario, sweep and tune files, and the one rule every outcome must obey.
 
-Shared by ``tests/test_fuzz.py`` (a fixed seed, a few hundred cases) and
-``benchmarks/bench_fuzz.py`` (longer, with counts). A case is a kind (``"api"``,
-``"run"``, ``"sweep"``, ``"tune"``) and the files it needs; :func:`check` runs it
+Shared by ``tests/test_fuzz.py`` (a fixed seed, 80 cases) and
+``benchmarks/bench_fuzz.py`` (longer, with counts). A case is a kind (``"run"``,
+``"sweep"``, ``"tune"`` through the CLI; ``"api"``, ``"api-sweep"``, ``"api-tune"``
+through the Python functions) and the files it needs; :func:`check` runs it
 and raises ``AssertionError`` unless the outcome is one of the two allowed:
 
 - success: exit 0, nothing on stderr, no warning, the output folder written;
 - refusal: exit 2, exactly one line ``error: ...`` on stderr, nothing on stdout,
   the output folder not created and no staging folder left beside it.
 
-For the API the rule is: :func:`heli2dof.parse_scenario` returns a scenario or
-raises :class:`~heli2dof.ScenarioError` with a one-line message; a scenario
-simulates without any other exception or warning, and its metrics are strict JSON.
+For the API the rule is: a file loads or raises :class:`~heli2dof.ScenarioError`
+with a one-line message, and what loads simulates (or, for a tune file, costs its
+bounds' ends) without any other exception or warning, its metrics strict JSON.
 
 Valid timing values are kept small (runs of at most a second of simulated time at
 a millisecond step), so that a case that passes validation finishes in
@@ -29,12 +30,15 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from hypothesis import strategies as st
 
 import heli2dof
 from heli2dof.cli import main
 from heli2dof.outputs import json_document
 from heli2dof.params import FIELDS as PLANT_FIELDS
+from heli2dof.sweeps.spec import load_sweep
+from heli2dof.sweeps.tune import load_tune
 
 OUTCOMES: Counter[str] = Counter()
 """``"<kind> ok"`` / ``"<kind> refused"`` counts of the cases checked in this process."""
@@ -220,7 +224,13 @@ SWEEP_VALUES: dict[str, st.SearchStrategy[Any]] = {
 
 NUMERIC_SWEEP_KEYS = [k for k in SWEEP_VALUES if k not in ("controller.pitch", "sample_time_s")]
 
-sweep_key = st.one_of(*[st.sampled_from(list(SWEEP_VALUES))] * 7, st.just("plant.mas_kg"))
+
+def rarely(good: st.SearchStrategy[Any], bad: Any) -> st.SearchStrategy[Any]:
+    """``good``, or the value ``bad`` about once in eight draws (see :func:`value`)."""
+    return st.integers(0, 7).flatmap(lambda i: st.just(bad) if i == 5 else good)
+
+
+sweep_key = rarely(st.sampled_from(list(SWEEP_VALUES)), "plant.mas_kg")
 
 
 @st.composite
@@ -255,7 +265,7 @@ def sweep_data(draw, tune: bool = False) -> dict[str, Any]:
     }
     if grid or not tune:
         data["grid"] = grid
-    random_keys = st.one_of(*[st.sampled_from(NUMERIC_SWEEP_KEYS)] * 7, sweep_key)
+    random_keys = rarely(st.sampled_from(NUMERIC_SWEEP_KEYS), "plant.mas_kg")
     random = {
         k: draw(value(_distribution(k)))
         for k in draw(st.lists(random_keys, max_size=2, unique=True))
@@ -266,7 +276,7 @@ def sweep_data(draw, tune: bool = False) -> dict[str, Any]:
     if tune:
         keys = draw(
             st.lists(
-                st.one_of(*[st.sampled_from(list(TUNE_BOUNDS))] * 7, st.just("bogus.key")),
+                rarely(st.sampled_from(list(TUNE_BOUNDS)), "bogus.key"),
                 min_size=1,
                 max_size=2,
                 unique=True,
@@ -287,13 +297,13 @@ def sweep_data(draw, tune: bool = False) -> dict[str, Any]:
 @st.composite
 def cases(draw) -> tuple[str, str, dict[str, str]]:
     """``(kind, name of the file to run, {file name: text})``."""
-    kind = draw(st.sampled_from(["api", "api", "run", "sweep", "tune"]))
+    kind = draw(st.sampled_from(["api", "api", "run", "sweep", "tune", "api-sweep", "api-tune"]))
     base = scenario_data() if kind in ("api", "run") else st.just({})
     files = {"base.toml": to_toml(draw(base) or BASE)}
-    if kind == "sweep":
+    if kind.endswith("sweep"):
         files["sweep.toml"] = to_toml(draw(sweep_data()))
         return kind, "sweep.toml", files
-    if kind == "tune":
+    if kind.endswith("tune"):
         files["tune.toml"] = to_toml(draw(sweep_data(tune=True)))
         return kind, "tune.toml", files
     return kind, "base.toml", files
@@ -321,21 +331,37 @@ def check(case: tuple[str, str, dict[str, str]], folder: Path) -> str:
         (folder / file).write_text(text, encoding="utf-8")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        outcome = _check_api(folder / name) if kind == "api" else _check_cli(kind, folder, name)
+        if kind.startswith("api"):
+            outcome = _check_api(kind, folder / name)
+        else:
+            outcome = _check_cli(kind, folder, name)
     assert not caught, f"{kind}: warning {caught[0].message!s} for {files[name]!r}"
     OUTCOMES[f"{kind} {outcome}"] += 1
     return outcome
 
 
-def _check_api(path: Path) -> str:
+def _check_api(kind: str, path: Path) -> str:
+    """``load_scenario`` and ``simulate``; ``load_sweep`` and ``simulate_many`` of its
+    runs; ``load_tune`` and the costs of its bounds' ends."""
     try:
-        scenario = heli2dof.load_scenario(path)
+        if kind == "api":
+            results = [heli2dof.simulate(heli2dof.load_scenario(path))]
+        elif kind == "api-sweep":
+            spec = load_sweep(path)
+            results = heli2dof.simulate_many(spec.scenarios(range(spec.n_runs)), workers=1)
+        else:
+            tune_spec = load_tune(path)
+            ends = np.array(
+                [[lo for lo, _ in tune_spec.bounds], [hi for _, hi in tune_spec.bounds]]
+            )
+            assert np.all(np.isfinite(tune_spec.run_costs(ends, workers=1)))
+            results = []
     except heli2dof.ScenarioError as exc:
         assert "\n" not in str(exc) and str(exc), repr(exc)
-        REASONS[f"api: {str(exc)[:48]}"] += 1
+        REASONS[f"{kind}: {str(exc)[:48]}"] += 1
         return "refused"
-    result = heli2dof.simulate(scenario)
-    json.loads(json_document(result.metrics))  # strict JSON, whatever the run did
+    for result in results:
+        json.loads(json_document(result.metrics))  # strict JSON, whatever the run did
     return "ok"
 
 

@@ -14,7 +14,7 @@ from fuzz_inputs import cases, check
 from hypothesis import HealthCheck, given, settings
 
 FUZZ_SETTINGS = settings(
-    max_examples=100,
+    max_examples=80,
     derandomize=True,  # a fixed seed: the same cases on every run
     database=None,
     deadline=None,

@@ -43,8 +43,7 @@ from scipy.special import stdtrit
 
 from heli2dof.identify.kernel import N_SEG_STATES, normal_blocks, predict, sensitivities
 from heli2dof.identify.logs import Log
-from heli2dof.params import FIELDS, PlantParams
-from heli2dof.scenario import _PLANT_RULES
+from heli2dof.params import FIELDS, NONNEGATIVE, POSITIVE, PlantParams
 
 FREEABLE: tuple[str, ...] = tuple(f for f in FIELDS if not f.startswith("v_"))
 """``[plant]`` keys that may be free (the amplifier limits act before the log)."""
@@ -189,11 +188,10 @@ class Problem:
 
 
 def _lower_bound(key: str, scale: float) -> float:
-    """The smallest value the scenario rules allow the fit to take (``-inf``: none)."""
-    rule = _PLANT_RULES.get(key)
-    if rule is None:
-        return -math.inf
-    return 0.0 if rule(0.0) is None else 1e-6 * scale
+    """The smallest value the parameter rules allow the fit to take (``-inf``: none)."""
+    if key in NONNEGATIVE:
+        return 0.0
+    return 1e-6 * scale if key in POSITIVE else -math.inf
 
 
 def _smooth_rates(log: Log) -> np.ndarray:
