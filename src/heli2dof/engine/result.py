@@ -37,6 +37,9 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 class SimulationResult:
     """One run: samples ``k = 0 .. n-1`` at ``t_k = k Ts`` (arrays are read-only).
 
+    Made by :func:`heli2dof.simulate` (and :meth:`from_kernel`); a record, not
+    checked when constructed directly.
+
     Attributes
     ----------
     scenario : Scenario
