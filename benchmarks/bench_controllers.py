@@ -1,4 +1,4 @@
-"""Timing goals of issue 9 (the controller seam), measured side by side in one run.
+"""Timing goals of the controller seam, measured side by side in one run.
 
 1. A 60 s run at Ts = 1 ms and at Ts = 50 ms (step 1 ms) through ``heli2dof.simulate``
    against the same closed loop hand-written as one numba function: the built-in
@@ -253,7 +253,7 @@ def main() -> None:
     ms = 1e3
     lines = [
         START,
-        "## The controller seam (issue 9)",
+        "## The controller seam",
         "",
         "Measured by `python benchmarks/bench_controllers.py` in one run on this machine (2",
         "cores, shared with other jobs). In-process times: medians of interleaved repeats of",

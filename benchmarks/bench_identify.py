@@ -1,4 +1,4 @@
-"""Timing goal of issue 12: ``heli2dof identify`` with six free parameters on a 60 s log
+"""Timing goal: ``heli2dof identify`` with six free parameters on a 60 s log
 at 500 Hz takes at most 5 s, process start included, compilation cache warm.
 
 The log is ``heli2dof excite``'s dry run (LQR+I on multisines, encoder angles) on a
