@@ -6,7 +6,8 @@ Shared by ``tests/test_fuzz.py`` (a fixed seed, 80 cases) and
 through the Python functions) and the files it needs; :func:`check` runs it
 and raises ``AssertionError`` unless the outcome is one of the two allowed:
 
-- success: exit 0, nothing on stderr, no warning, the output folder written;
+- success: exit 0, nothing on stderr (but the one-time notice that the simulator is
+  being compiled, on a cold cache), no warning, the output folder written;
 - refusal: exit 2, exactly one line ``error: ...`` on stderr, nothing on stdout,
   the output folder not created and no staging folder left beside it.
 
@@ -320,6 +321,16 @@ BASE = {
 # --------------------------------------------------------------------------- the rule
 
 
+COMPILE_NOTICE = "compiling the simulator"
+"""The start of the line a command prints once on a cold compilation cache."""
+
+
+def _without_compile_notice(text: str) -> str:
+    return "".join(
+        line for line in text.splitlines(keepends=True) if not line.startswith(COMPILE_NOTICE)
+    )
+
+
 def _one_line_error(text: str) -> bool:
     return text.startswith("error: ") and text.endswith("\n") and text.count("\n") == 1
 
@@ -370,12 +381,12 @@ def _check_cli(kind: str, folder: Path, name: str) -> str:
     argv = {
         "run": ["run", str(folder / name), "--out", str(out)],
         "sweep": ["sweep", str(folder / name), "--out", str(out), "--quiet"],
-        "tune": ["tune", str(folder / name), "--out", str(out), "--workers", "1"],
+        "tune": ["tune", str(folder / name), "--out", str(out), "--workers", "1", "--quiet"],
     }[kind]
     stdout, stderr = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
         code = main(argv)
-    err, text = stderr.getvalue(), (folder / name).read_text()
+    err, text = _without_compile_notice(stderr.getvalue()), (folder / name).read_text()
     staging = [p.name for p in folder.iterdir() if p.name.startswith(f".{out.name}.")]
     assert not staging, f"{kind}: staging folder left: {staging} for {text!r}"
     if code == 0:

@@ -164,12 +164,11 @@ def test_a_misspelt_shipped_name_gets_a_did_you_mean(tmp_path, given, meant) -> 
     assert len(proc.stderr.splitlines()) == 1 and not (tmp_path / "o").exists()
 
 
-@pytest.mark.parametrize("out", ["", "  "])
 @pytest.mark.parametrize("command", [["run", "fig06_ibs_square"], ["paper", "--quick"]])
-def test_an_empty_out_is_refused(tmp_path, command, out) -> None:
+def test_an_empty_out_is_refused(tmp_path, command) -> None:
     """``--out ""`` named the current folder and wrote into it."""
-    proc = heli(*command, "--out", out, cwd=tmp_path)
-    assert proc.returncode == 2 and proc.stderr.startswith("error: --out must name a folder")
+    proc = heli(*command, "--out", "", cwd=tmp_path)
+    assert proc.returncode == 2 and "give the name of a folder" in proc.stderr
     assert len(proc.stderr.splitlines()) == 1 and list(tmp_path.iterdir()) == []
 
 

@@ -30,7 +30,15 @@ from heli2dof.params import FIELDS as PLANT_FIELDS
 from heli2dof.params import ParameterError, PlantParams, parameter_problem
 
 MAX_COUNT = 10**8
-"""Upper bound on samples per run and RK4 steps per sample (guards against absurd inputs)."""
+"""Upper bound on RK4 steps per sample (guards against absurd inputs)."""
+
+MAX_SAMPLES = 10**6
+"""Upper bound on controller samples per run. A run keeps its whole trajectory in memory
+and ``heli2dof run`` writes and plots it: at this length that peaked at about 1 GB (and
+took 27 s) on the reference machine."""
+
+MAX_PLANT_STEPS = 10**9
+"""Upper bound on RK4 steps per run (samples x steps per sample): about 75 s of one core."""
 
 
 class ScenarioError(ValueError):
@@ -452,10 +460,10 @@ def _check_timing(s: Scenario) -> None:
             f"(got step_s = {s.step_s:g}, sample_time_s = {s.sample_time_s:g})"
         )
     samples = s.duration_s / s.sample_time_s
-    if samples > MAX_COUNT:
+    if samples > MAX_SAMPLES:
         raise ScenarioError(
-            f"duration_s / sample_time_s must be at most {MAX_COUNT:.0e} samples "
-            f"(got {samples:.3g})"
+            f"duration_s / sample_time_s must be at most {MAX_SAMPLES:.0e} samples (got "
+            f"{samples:.3g}): a run keeps its whole trajectory in memory, about 1 kB a sample"
         )
     if s.n_samples < 1:
         raise ScenarioError(
@@ -473,6 +481,12 @@ def _check_timing(s: Scenario) -> None:
         raise ScenarioError(
             f"sample_time_s must be a whole multiple of step_s "
             f"(got {s.sample_time_s:g} / {s.step_s:g} = {ratio:g})"
+        )
+    steps = samples * s.substeps
+    if steps > MAX_PLANT_STEPS:
+        raise ScenarioError(
+            f"duration_s / step_s must be at most {MAX_PLANT_STEPS:.0e} RK4 steps per run "
+            f"(got {steps:.3g}; 1e9 steps take about 75 s of one core)"
         )
 
 
