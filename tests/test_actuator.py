@@ -117,7 +117,8 @@ def test_defaults_leave_the_command_untouched() -> None:
 @pytest.mark.parametrize(
     ("table", "message"),
     [
-        ({"delay_samples": -1}, "actuator.delay_samples must be between 0 and"),
+        ({"delay_samples": -1}, "actuator.delay_samples must not be negative"),
+        ({"delay_samples": 10**6}, "actuator.delay_samples must be at most"),
         ({"delay_samples": 1.5}, "actuator.delay_samples must be a whole number"),
         ({"lag_s": -0.1}, "actuator.lag_s must not be negative"),
         ({"lag": 0.1}, "unknown key actuator.lag"),
