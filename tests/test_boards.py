@@ -11,7 +11,7 @@ import pytest
 from heli2dof.boards import BOARDS, BoardURLError, board_from_url
 from heli2dof.boards.base import Board, Pacer
 from heli2dof.boards.quanser import QuanserBoard
-from heli2dof.boards.runner import LoopTiming, TrajectoryLog
+from heli2dof.boards.session import LoopTiming, TrajectoryLog
 from heli2dof.boards.virtual_board import VirtualBoard
 from heli2dof.engine.result import CSV_COLUMNS
 
@@ -104,11 +104,11 @@ def test_log_holds_complete_rows_on_disk_while_open(tmp_path):
     log.append(rows[1], now=t + 1.01)  # buffered
     with open(path, newline="") as fh:
         on_disk = list(csv.reader(fh))
-    assert on_disk == [list(CSV_COLUMNS), [repr(float(v)) for v in rows[0]]]
+    assert on_disk == [[*CSV_COLUMNS, "event"], [repr(float(v)) for v in rows[0]] + [""]]
     log.append(rows[2], now=t + 2.0)
     log.close()
     with open(path, newline="") as fh:
         back = list(csv.reader(fh))[1:]
-    assert back[1][-2] == ""  # NaN as an empty field, like the simulator's CSV
-    got = np.array([[float(v) if v else np.nan for v in r] for r in back])
+    assert back[1][-3] == ""  # NaN as an empty field, like the simulator's CSV
+    got = np.array([[float(v) if v else np.nan for v in r[:-1]] for r in back])
     np.testing.assert_array_equal(got, rows)

@@ -99,9 +99,7 @@ def assert_zero_then_close(calls):
 
 def run(scenario=SCENARIO, url="quanser://q2_usb/0", tmp_path=None):
     board = board_from_url(url, timeout_s=0.1)
-    realtime = RealtimeRun(parse_scenario(scenario))
-    board.open(parse_scenario(scenario).sample_time_s)
-    return realtime.run(board, tmp_path)
+    return RealtimeRun(parse_scenario(scenario)).run(board, tmp_path)
 
 
 def test_call_order_of_a_complete_run(hardware, tmp_path):
@@ -137,7 +135,7 @@ def test_call_order_of_a_complete_run(hardware, tmp_path):
         "close",
     ]
     assert_zero_then_close(calls)
-    log = np.genfromtxt(tmp_path / "trajectory.csv", delimiter=",", skip_header=1)
+    log = np.genfromtxt(tmp_path / "trajectory.csv", delimiter=",", skip_header=1)[:-1]
     q_pitch, q_yaw = 2 * np.pi / 4096, 2 * np.pi / 8192
     np.testing.assert_allclose(log[:, 1], np.radians(-40.0) + 100 * q_pitch, rtol=1e-15)
     np.testing.assert_allclose(log[:, 2], -50 * q_yaw, rtol=1e-15)

@@ -40,13 +40,15 @@ class LockstepBoard:
     def __init__(self, heli: VirtualHelicopter, ts: float) -> None:
         self.heli, self.ts, self.k, self.held = heli, ts, -1, (0.0, 0.0)
         self.received: list[tuple[float, float]] = []
+        self.token = 0
 
     def _command(self, wall: float) -> P.Reply:
         self.received.append(self.held)
-        return P.unpack_reply(self.heli.handle(P.Request(P.COMMAND, 0, *self.held), wall))
+        request = P.Request(P.COMMAND, 0, self.token, *self.held)
+        return P.unpack_reply(self.heli.handle(request, wall))
 
     def open(self, sample_time_s: float) -> None:
-        pass
+        self.token = P.unpack_reply(self.heli.handle(P.Request(P.CLAIM, 0, 0, 0.0, 0.0), 0.0)).token
 
     def read_encoders(self) -> tuple[int, int]:
         reply = self._command(self.k * self.ts)
@@ -77,18 +79,25 @@ EVERYTHING = {
 
 
 def read_log(path):
-    """Parse a trajectory.csv strictly: the header, then complete rows of numbers."""
+    """Parse a board run's trajectory.csv strictly: the header, complete rows of numbers
+    with an empty ``event``, then the last row: the 0 V of the stop and its reason.
+
+    Returns the sample rows and the last row's ``(t_s, v_pitch_V, v_yaw_V, event)``.
+    """
     with open(path, newline="") as fh:
         rows = list(csv.reader(fh))
-    assert rows[0] == list(CSV_COLUMNS)
-    assert all(len(r) == len(CSV_COLUMNS) for r in rows[1:])
-    table = np.array([[float(v) if v else np.nan for v in r] for r in rows[1:]]).reshape(
-        -1, len(CSV_COLUMNS)
-    )
+    assert rows[0] == [*CSV_COLUMNS, "event"]
+    assert all(len(r) == len(CSV_COLUMNS) + 1 for r in rows[1:])
+    stop = rows.pop()
+    assert stop[1:7] == [""] * 6 and stop[9:11] == ["", ""] and stop[-1]
+    last = (float(stop[0]), *(float(v) if v else np.nan for v in stop[7:9]), stop[-1])
+    assert all(r[-1] == "" for r in rows[1:])
+    table = np.array([[float(v) if v else np.nan for v in r[:-1]] for r in rows[1:]])
+    table = table.reshape(-1, len(CSV_COLUMNS))
     if len(table):
         ts = table[1, 0] - table[0, 0] if len(table) > 1 else 0.0
         np.testing.assert_allclose(table[:, 0], ts * np.arange(len(table)), atol=1e-12)
-    return table
+    return table, last
 
 
 def test_ideal_loop_reproduces_the_simulator(tmp_path):
@@ -108,7 +117,8 @@ def test_ideal_loop_reproduces_the_simulator(tmp_path):
     finally:
         heli.close()
     assert outcome.stop_reason is None and outcome.samples == scenario.n_samples
-    log = read_log(tmp_path / "trajectory.csv")
+    log, last = read_log(tmp_path / "trajectory.csv")
+    assert last[1:] == (0.0, 0.0, "0 V sent: completed")
     cfg, state, noise = sensor_arrays(scenario.sensor, sim.x[0], scenario.sample_time_s, 1)
     measured = np.array(
         [measure(cfg, state, tuple(x), 0.0, 0.0, k == 0) for k, x in enumerate(sim.x)]
@@ -215,8 +225,8 @@ def test_live_loop_tracks_the_offline_simulation(files):
         status = heli.status()
     assert done.returncode == 0, done.stderr
     assert (status.v_pitch_last, status.v_yaw_last) == (0.0, 0.0)
-    log = read_log(out / "trajectory.csv")
-    assert len(log) == 1250
+    log, last = read_log(out / "trajectory.csv")
+    assert len(log) == 1250 and last[1:] == (0.0, 0.0, "0 V sent and confirmed: completed")
     sim = simulate(scenario)
     x0 = sim.x[0]
     q = 2 * np.pi / np.array([4096, 8192])
@@ -233,17 +243,22 @@ def test_live_loop_tracks_the_offline_simulation(files):
     assert error_deg.max() <= tolerance, (error_deg.max(axis=0), tolerance)
 
 
-def assert_stopped(done, says, out, last_zero_status=None):
-    """Non-zero exit, one clear line on stderr, and a log that parses."""
+def assert_stopped(done, says, out, last_zero_status=None, zero="0 V sent and confirmed"):
+    """Non-zero exit, one clear line on stderr, timing.json, and a log that parses and
+    ends with the 0 V of the stop and its reason; the rig's last command received 0 V."""
     lines = done.stderr.strip().splitlines()
     assert done.returncode != 0
     assert len(lines) == 1, lines
-    assert lines[0].startswith("stopped: ") and says in lines[0] and "0 V sent" in lines[0]
+    assert lines[0].startswith("stopped: ") and says in lines[0] and zero in lines[0]
     if last_zero_status is not None:
         assert (last_zero_status.v_pitch_last, last_zero_status.v_yaw_last) == (0.0, 0.0)
+        assert not last_zero_status.flags & P.OWNED  # released for the next run
     timing = json.loads((out / "timing.json").read_text())
     assert timing["stop_reason"] and says in timing["stop_reason"]
-    return read_log(out / "trajectory.csv")
+    log, last = read_log(out / "trajectory.csv")
+    assert last[1:3] == (0.0, 0.0) and last[3].startswith(zero) and says in last[3]
+    assert timing["samples"] == len(log) and timing["zero_volts_sent"]
+    return log
 
 
 def test_pitch_limit(files):
@@ -278,7 +293,7 @@ def test_helicopter_killed_mid_run(files):
         heli.kill()
         stdout, stderr = runner.communicate(timeout=30)
     done = subprocess.CompletedProcess(runner.args, runner.returncode, stdout, stderr)
-    log = assert_stopped(done, "virtual://", out)
+    log = assert_stopped(done, "virtual://", out, zero="0 V sent, not confirmed")
     assert done.returncode == 1 and len(log) >= 100
 
 

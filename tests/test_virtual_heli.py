@@ -36,9 +36,11 @@ OPEN_LOOP = {
 def heli_factory():
     made = []
 
-    def make(data, **kw):
+    def make(data, claim=True, **kw):
         heli = VirtualHelicopter(parse_scenario(data), **kw)
         made.append(heli)
+        if claim:
+            heli.test_token = _request(heli, 0.0, P.CLAIM).token
         return heli
 
     yield make
@@ -46,8 +48,14 @@ def heli_factory():
         heli.close()
 
 
+def _request(heli, wall, kind, seq=1, token=0, vp=0.0, vy=0.0, addr=None):
+    reply = heli.handle(P.Request(kind, seq, token, vp, vy), wall, addr)
+    return None if reply is None else P.unpack_reply(reply)
+
+
 def _command(heli, wall, vp, vy, seq=1):
-    return P.unpack_reply(heli.handle(P.Request(P.COMMAND, seq, vp, vy), wall))
+    """A command of the run that claimed ``heli`` (the fixture's claim)."""
+    return _request(heli, wall, P.COMMAND, seq, heli.test_token, vp, vy)
 
 
 @pytest.mark.parametrize("v_yaw", [0.0, 5.0, 20.0])  # 20 V is clipped to 15 V
@@ -75,7 +83,7 @@ def test_plant_reproduces_the_simulator(heli_factory, v_yaw):
 
 def test_plant_rests_until_the_first_command(heli_factory):
     heli = heli_factory(OPEN_LOOP)
-    status = P.unpack_reply(heli.handle(P.Request(P.STATUS, 7, 24.0, 24.0), 5.0))
+    status = _request(heli, 5.0, P.STATUS, 7, 0, 24.0, 24.0)
     assert (status.plant_time_s, status.pitch_counts, status.yaw_counts) == (0.0, 0, 0)
     first = _command(heli, 10.0, 1.0, 2.0)
     assert first.plant_time_s == 0.0  # plant time 0 is the first command's arrival
@@ -88,7 +96,7 @@ def test_watchdog_sets_zero_volts_from_its_expiry(heli_factory):
     """No command for 100 ms: 0 V from t = 0.1 s on; the plant equals that piecewise hold."""
     heli = heli_factory(OPEN_LOOP, watchdog_s=0.1)
     _command(heli, 0.0, 14.0, 5.0)
-    status = P.unpack_reply(heli.handle(P.Request(P.STATUS, 2, 0.0, 0.0), 0.35))
+    status = _request(heli, 0.35, P.STATUS, 2)
     assert status.flags & P.WATCHDOG_TRIPPED
     assert heli.applied_voltages == (0.0, 0.0)
     plant = heli._plant
@@ -96,9 +104,17 @@ def test_watchdog_sets_zero_volts_from_its_expiry(heli_factory):
     x, _, _ = hold_voltages(x, 0, 100, 14.0, 5.0, 0.001, *plant)
     x, _, _ = hold_voltages(x, 100, 350, 0.0, 0.0, 0.001, *plant)
     assert heli.state == x
-    # the next command is told, and clears the trip
-    assert _command(heli, 0.36, 1.0, 1.0).flags & P.WATCHDOG_TRIPPED
-    assert not _command(heli, 0.37, 1.0, 1.0).flags & P.WATCHDOG_TRIPPED
+    # the claim lapsed: the run's next commands are told and refused, the rig stays at 0 V
+    for wall in (0.36, 0.37):
+        reply = _command(heli, wall, 1.0, 1.0)
+        assert reply.flags & P.WATCHDOG_TRIPPED and reply.flags & P.REFUSED
+        assert not reply.flags & P.OWNED and heli.applied_voltages == (0.0, 0.0)
+    assert (reply.v_pitch_last, reply.v_yaw_last) == (14.0, 5.0)  # the last command obeyed
+    # a new claim starts afresh: initial state, plant time 0, no trip
+    heli.test_token = _request(heli, 0.4, P.CLAIM).token
+    assert heli.state == tuple(np.radians([-10.0, 0.0, 0.0, 90.0]))
+    reply = _command(heli, 0.5, 1.0, 1.0)
+    assert reply.flags == P.OWNED and reply.plant_time_s == 0.0
 
 
 def test_non_finite_voltages_count_as_zero(heli_factory):
@@ -109,14 +125,17 @@ def test_non_finite_voltages_count_as_zero(heli_factory):
 
 
 def test_protocol_round_trip_and_rejects_foreign_datagrams():
-    data = P.pack_request(P.COMMAND, 2**63 + 5, -3.5, 1e-300)
-    assert len(data) == P.REQUEST.size == 32
-    assert P.unpack_request(data) == P.Request(P.COMMAND, 2**63 + 5, -3.5, 1e-300)
-    reply = P.Reply(P.COMMAND, P.WATCHDOG_TRIPPED, 9, 1.25, -4096, 2**40, 0.0, -1.0)
-    assert P.REPLY.size == 56
+    data = P.pack_request(P.COMMAND, 2**63 + 5, 2**64 - 1, -3.5, 1e-300)
+    assert len(data) == P.REQUEST.size == 40
+    assert P.unpack_request(data) == P.Request(P.COMMAND, 2**63 + 5, 2**64 - 1, -3.5, 1e-300)
+    reply = P.Reply(
+        P.CLAIM, P.WATCHDOG_TRIPPED | P.OWNED, 9, 1.25, -4096, 2**40, 0.0, -1.0, 7, 3, 0.1
+    )
+    assert P.REPLY.size == 80
     assert P.unpack_reply(P.pack_reply(reply)) == reply
     assert P.unpack_request(b"H2DX" + data[4:]) is None
-    assert P.unpack_request(data[:4] + bytes([2]) + data[5:]) is None  # version 2
+    assert P.unpack_request(data[:4] + bytes([1]) + data[5:]) is None  # version 1
+    assert P.unpack_request(data[:5] + bytes([4]) + data[6:]) is None  # no kind 4
     assert P.unpack_request(data + b"\0") is None
     assert P.unpack_reply(data) is None
 
@@ -129,9 +148,9 @@ def test_link_model_rejects_bad_values(kw):
         LinkModel(**kw)
 
 
-def _exchange(sock, kind, seq, vp=0.0, vy=0.0, timeout=0.5):
+def _exchange(sock, kind, seq, vp=0.0, vy=0.0, timeout=0.5, token=0):
     sock.settimeout(timeout)
-    sock.send(P.pack_request(kind, seq, vp, vy))
+    sock.send(P.pack_request(kind, seq, token, vp, vy))
     while True:
         reply = P.unpack_reply(sock.recv(256))
         if reply.seq == seq:
@@ -143,7 +162,8 @@ def test_watchdog_over_the_socket():
     with VirtualHeliProcess(["--watchdog-ms", "50"]) as heli:
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sock.connect((heli.host, heli.port))
-        assert not _exchange(sock, P.COMMAND, 1, 20.0, 10.0).flags & P.WATCHDOG_TRIPPED
+        token = _exchange(sock, P.CLAIM, 0).token
+        assert not _exchange(sock, P.COMMAND, 1, 20.0, 10.0, token=token).flags & P.WATCHDOG_TRIPPED
         assert not _exchange(sock, P.STATUS, 2).flags & P.WATCHDOG_TRIPPED  # well within 50 ms
         time.sleep(0.3)
         status = _exchange(sock, P.STATUS, 3)
@@ -163,9 +183,10 @@ def test_seeded_loss_drops_the_same_commands():
         with VirtualHeliProcess(["--loss", "0.3", "--seed", str(seed)]) as heli:
             sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             sock.connect((heli.host, heli.port))
+            token = _exchange(sock, P.CLAIM, 0).token
             out = []
             for i in range(60):
-                sock.send(P.pack_request(P.COMMAND, 2 * i, float(i + 1), 0.0))
+                sock.send(P.pack_request(P.COMMAND, 2 * i, token, float(i + 1), 0.0))
                 out.append(_exchange(sock, P.STATUS, 2 * i + 1).v_pitch_last == i + 1)
             sock.close()
             return out

@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import errno
+import ipaddress
 import math
+import os
 import signal
+import socket
 import sys
 from pathlib import Path
 
@@ -49,6 +53,19 @@ def _scenario(path: str | None):
     return load_scenario(path) if path else Scenario()
 
 
+def _bind_error(host: str, port: int, exc: OSError) -> str:
+    """The real reason a socket cannot listen on ``host:port``, naming the option at fault."""
+    if isinstance(exc, socket.gaierror):
+        return f"--host {host}: unknown host ({exc.strerror})"
+    if exc.errno == errno.EADDRNOTAVAIL:
+        return f"--host {host}: not an address of this machine ({exc.strerror})"
+    if exc.errno == errno.EADDRINUSE:
+        return f"--port {port}: already in use on {host} (try --port 0 for a free one)"
+    if exc.errno == errno.EACCES:
+        return f"--port {port}: not permitted on {host} ({exc.strerror}; below 1024 needs root)"
+    return f"--host {host} --port {port}: cannot listen there ({exc.strerror or exc})"
+
+
 def _cmd_virtual_heli(args: argparse.Namespace) -> int:
     from heli2dof.boards.virtual import LinkModel, VirtualHelicopter
     from heli2dof.cli import UsageError
@@ -70,9 +87,15 @@ def _cmd_virtual_heli(args: argparse.Namespace) -> int:
     try:
         heli = VirtualHelicopter(scenario, args.host, args.port, link, watchdog_s)
     except OSError as exc:
-        raise UsageError(
-            f"--port {args.port}: cannot listen on {args.host} ({exc.strerror})"
-        ) from None
+        raise UsageError(_bind_error(args.host, args.port, exc)) from None
+    if not ipaddress.ip_address(heli.host).is_loopback:
+        print(
+            f"warning: --host {args.host} listens beyond this machine ({heli.host} is not "
+            "loopback): any host that reaches the port can send to the rig; only the run "
+            "holding the claim is obeyed, the rest is counted",
+            file=sys.stderr,
+            flush=True,
+        )
     signal.signal(signal.SIGTERM, lambda *_: heli.stop())
     signal.signal(signal.SIGINT, lambda *_: heli.stop())
     try:
@@ -87,6 +110,43 @@ def _cmd_virtual_heli(args: argparse.Namespace) -> int:
     return 0
 
 
+def _available_memory_bytes() -> int | None:
+    """Memory available to a new allocation now (Linux ``MemAvailable``), if known."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _bytes(n: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if n < 1024 or unit == "PiB":
+            return f"{n:.1f} {unit}"
+        n /= 1024
+    raise AssertionError  # not reached
+
+
+def _check_memory(samples: int, ts: float) -> None:
+    """Refuse a run whose per-sample arrays would take more than half the free memory."""
+    from heli2dof.boards.runner import BYTES_PER_SAMPLE
+    from heli2dof.cli import UsageError
+
+    need, available = samples * BYTES_PER_SAMPLE, _available_memory_bytes()
+    if available is not None and need > available / 2:
+        raise UsageError(
+            f"--duration: {samples:.3g} samples at {1 / ts:g} Hz need about {_bytes(need)} "
+            f"of memory, more than half of the {_bytes(available)} available; "
+            "run a shorter time"
+        )
+
+
 def _cmd_hil(args: argparse.Namespace) -> int:
     from heli2dof.boards import BoardURLError, board_from_url
     from heli2dof.boards.base import BoardError, BoardUnavailable
@@ -99,6 +159,7 @@ def _cmd_hil(args: argparse.Namespace) -> int:
         if _positive("--duration", args.duration) < ts:
             raise UsageError(f"--duration must be at least sample_time_s = {ts:g} s")
         scenario = scenario.replace(duration_s=args.duration)
+    _check_memory(scenario.n_samples, ts)
     limits = Limits(
         pitch_deg=_positive("--pitch-limit-deg", args.pitch_limit_deg),
         rate_deg_s=_positive("--rate-limit-deg-s", args.rate_limit_deg_s),
@@ -111,6 +172,8 @@ def _cmd_hil(args: argparse.Namespace) -> int:
     timeout_s = _positive("--timeout-ms", args.timeout_ms) / 1e3
     if timeout_s <= ts:
         raise UsageError(f"--timeout-ms must exceed sample_time_s = {ts * 1e3:g} ms")
+    if args.max_foreign is not None and args.max_foreign < 0:
+        raise UsageError(f"--max-foreign must not be negative (got {args.max_foreign})")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} exists and is not a folder")
@@ -124,28 +187,34 @@ def _cmd_hil(args: argparse.Namespace) -> int:
     run = RealtimeRun(scenario, limits)
     _rt_priority(args.rt_priority)
     try:
-        board.open(ts)
+        outcome = run.run(board, out, status_stream(), args.max_foreign)
     except BoardUnavailable as exc:
         raise UsageError(str(exc)) from None
     except BoardError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        board.close()
-        raise UsageError(f"--out {out}: cannot write there ({exc.strerror})") from None
-    outcome = run.run(board, out, status_stream())
-    t = outcome.timing
+    except OSError as exc:  # the folder or the log, after the board opened (closed at 0 V)
+        raise UsageError(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
+    t, foreign = outcome.timing, outcome.timing["foreign_datagrams"]
+    ignored = f"; {foreign} foreign datagrams ignored" if foreign else ""
     if outcome.stop_reason is not None:
-        print(f"stopped: {outcome.stop_reason}; 0 V sent; log in {out}", file=sys.stderr)
+        _say(f"stopped: {outcome.stop_reason}; {outcome.zero_volts}{ignored}; log in {out}")
         return outcome.exit_code
-    print(
+    _say(
         f"{scenario.name}: {t['samples']} samples at {1 / ts:g} Hz, "
-        f"{t['deadlines_missed']} deadlines missed, jitter p99 {t['jitter_p99_s'] * 1e3:.3f} ms "
-        f"-> {out}"
+        f"{t['deadlines_missed']} deadlines missed, jitter p99 {t['jitter_p99_s'] * 1e3:.3f} ms"
+        f"{ignored} -> {out}",
+        sys.stdout,
     )
     return 0
+
+
+def _say(line: str, stream=None) -> None:
+    """Print one line; a terminal that is gone (after SIGHUP) is not an error any more."""
+    try:
+        print(line, file=stream or sys.stderr, flush=True)
+    except OSError:
+        pass
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -159,7 +228,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "seeded latency, jitter and loss, and a watchdog that sets 0 V when commands stop. "
         "Prints its board URL when ready; stops on Ctrl-C or SIGTERM.",
     )
-    vh.add_argument("--host", default="127.0.0.1", help="address to listen on (127.0.0.1)")
+    vh.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="address to listen on (127.0.0.1, loopback; anything else prints a warning)",
+    )
     vh.add_argument(
         "--port", type=int, default=5005, help="UDP port (5005; 0 picks a free one and prints it)"
     )
@@ -183,7 +256,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "(virtual://HOST:PORT from 'heli2dof virtual-heli', or quanser://q2_usb/0, "
         "quanser://q8_usb/0), writing DIR/trajectory.csv as it goes and DIR/timing.json at "
         "the end. Any interlock (limits, non-finite values, a silent board, a controller "
-        "error, Ctrl-C, SIGTERM) sets 0 V and stops with one line and a non-zero exit code.",
+        "error) and SIGHUP, SIGINT (Ctrl-C), SIGQUIT, SIGTERM set 0 V and stop with one "
+        "line and a non-zero exit code. SIGKILL cannot be caught: then the board's watchdog "
+        "sets 0 V.",
     )
     hil.add_argument("scenario", metavar="SCENARIO", help="a scenario .toml file or shipped name")
     hil.add_argument("--board", required=True, metavar="URL", help="the board (see above)")
@@ -202,6 +277,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=float,
         default=100.0,
         help="stop when the board is silent this long; a Quanser card's watchdog time (100)",
+    )
+    hil.add_argument(
+        "--max-foreign",
+        type=int,
+        metavar="N",
+        help="stop when the rig has ignored more than N datagrams not from this run "
+        "(virtual board; default: report them, never stop)",
     )
     _add_rt_priority(hil)
     hil.set_defaults(handler=_cmd_hil)

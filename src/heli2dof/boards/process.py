@@ -44,9 +44,11 @@ class VirtualHeliProcess:
     def status(self, timeout_s: float = 0.5) -> P.Reply:
         """Query the helicopter (no command, no watchdog reload)."""
         board = VirtualBoard(self.host, self.port, timeout_s=timeout_s)
-        board.open(1.0)
-        board.disconnect()
-        return board.last_reply
+        board.connect()
+        try:
+            return board.status()
+        finally:
+            board.disconnect()
 
     def kill(self) -> None:
         """SIGKILL the helicopter (a crash)."""

@@ -1,40 +1,52 @@
-"""The virtual helicopter's UDP protocol (version 1), little-endian, one datagram each way.
+"""The virtual helicopter's UDP protocol (version 2), little-endian, one datagram each way.
 
-Request, 32 bytes (``struct`` format ``<4sBBHQdd``):
+Request, 40 bytes (``struct`` format ``<4sBBHQQdd``):
 
 ======  =======  ==========================================================
 offset  type     field
 ======  =======  ==========================================================
 0       4 bytes  magic ``b"H2DV"``
-4       uint8    version, 1
-5       uint8    kind: 0 = command (apply the voltages), 1 = status query
+4       uint8    version, 2
+5       uint8    kind: 0 command, 1 status query, 2 claim, 3 release
 6       uint16   reserved, 0
 8       uint64   sequence number, chosen by the client (echoed in the reply)
-16      float64  pitch motor voltage (V); ignored by a status query
-24      float64  yaw motor voltage (V); ignored by a status query
+16      uint64   token: the owner's, from its claim (0 in a status query or a claim)
+24      float64  pitch motor voltage (V); used by a command only
+32      float64  yaw motor voltage (V); used by a command only
 ======  =======  ==========================================================
 
-Reply, 56 bytes (``<4sBBHQdqqdd``):
+Reply, 80 bytes (``<4sBBHQdqqddQQd``):
 
 ======  =======  ==========================================================
 offset  type     field
 ======  =======  ==========================================================
 0       4 bytes  magic ``b"H2DV"``
-4       uint8    version, 1
+4       uint8    version, 2
 5       uint8    kind of the request answered
-6       uint16   status flags: :data:`WATCHDOG_TRIPPED`, :data:`DIVERGED`
+6       uint16   status flags: :data:`WATCHDOG_TRIPPED`, :data:`DIVERGED`,
+                 :data:`OWNED`, :data:`REFUSED`
 8       uint64   sequence number of the request answered
 16      float64  plant time (s) of the reported state (0 until the first command)
-24      int64    pitch encoder counts since the start
-32      int64    yaw encoder counts since the start
-40      float64  pitch voltage of the last command received (V, as received)
-48      float64  yaw voltage of the last command received (V, as received)
+24      int64    pitch encoder counts since the claim
+32      int64    yaw encoder counts since the claim
+40      float64  pitch voltage of the owner's last command received (V, as received)
+48      float64  yaw voltage of the owner's last command received (V, as received)
+56      uint64   token granted (in the reply to a granted claim; 0 in every other reply)
+64      uint64   foreign datagrams ignored since the last claim
+72      float64  the helicopter's watchdog time (s)
 ======  =======  ==========================================================
 
-A command reloads the helicopter's watchdog and is answered; a status query neither
-reloads the watchdog nor passes through the simulated link (no latency, no loss):
-it is the test and diagnostics channel. Datagrams of another size, magic or version
-are ignored.
+Ownership. A run *claims* the rig and gets a random token; from then on only
+commands from the claim's sender address carrying that token are obeyed. Any other
+datagram (a command from another address or with another token, a claim while the
+rig is owned, a release without the token, anything malformed or of another
+version) is ignored, not answered, and counted in the *foreign* field; a refused
+claim is answered with :data:`REFUSED` so a second run can say why. The owner's
+*release* (with its token) ends the claim. The claim also lapses when the watchdog
+expires; the owner's later commands are then refused (answered with
+:data:`WATCHDOG_TRIPPED` and :data:`REFUSED`) and the rig stays at 0 V until a new
+claim. A status query is answered to anyone, commands nothing and never reveals the
+token: it is the test and diagnostics channel.
 """
 
 from __future__ import annotations
@@ -43,17 +55,21 @@ import struct
 from typing import NamedTuple
 
 MAGIC = b"H2DV"
-VERSION = 1
-COMMAND, STATUS = 0, 1
+VERSION = 2
+COMMAND, STATUS, CLAIM, RELEASE = 0, 1, 2, 3
+KINDS = (COMMAND, STATUS, CLAIM, RELEASE)
 
 WATCHDOG_TRIPPED = 1
-"""Flag: the watchdog expired and set the motors to 0 V, and no command came since
-(in the reply to a command: before that command)."""
+"""Flag: the watchdog expired and set the motors to 0 V; the claim lapsed with it."""
 DIVERGED = 2
 """Flag: the plant's state became non-finite or too fast; the plant is frozen."""
+OWNED = 4
+"""Flag: a run holds the rig's claim (its watchdog has not expired)."""
+REFUSED = 8
+"""Flag: this request was not obeyed (a claim while owned, or the lapsed owner's command)."""
 
-REQUEST = struct.Struct("<4sBBHQdd")
-REPLY = struct.Struct("<4sBBHQdqqdd")
+REQUEST = struct.Struct("<4sBBHQQdd")
+REPLY = struct.Struct("<4sBBHQdqqddQQd")
 
 
 class Request(NamedTuple):
@@ -61,6 +77,7 @@ class Request(NamedTuple):
 
     kind: int
     seq: int
+    token: int
     v_pitch: float
     v_yaw: float
 
@@ -76,21 +93,24 @@ class Reply(NamedTuple):
     yaw_counts: int
     v_pitch_last: float
     v_yaw_last: float
+    token: int
+    foreign: int
+    watchdog_s: float
 
 
-def pack_request(kind: int, seq: int, v_pitch: float, v_yaw: float) -> bytes:
+def pack_request(kind: int, seq: int, token: int, v_pitch: float, v_yaw: float) -> bytes:
     """Encode a request."""
-    return REQUEST.pack(MAGIC, VERSION, kind, 0, seq, v_pitch, v_yaw)
+    return REQUEST.pack(MAGIC, VERSION, kind, 0, seq, token, v_pitch, v_yaw)
 
 
 def unpack_request(data: bytes) -> Request | None:
     """Decode a request; ``None`` for a datagram that is not one."""
     if len(data) != REQUEST.size:
         return None
-    magic, version, kind, _, seq, vp, vy = REQUEST.unpack(data)
-    if magic != MAGIC or version != VERSION or kind not in (COMMAND, STATUS):
+    magic, version, kind, _, seq, token, vp, vy = REQUEST.unpack(data)
+    if magic != MAGIC or version != VERSION or kind not in KINDS:
         return None
-    return Request(kind, seq, vp, vy)
+    return Request(kind, seq, token, vp, vy)
 
 
 def pack_reply(reply: Reply) -> bytes:

@@ -12,70 +12,54 @@ writes the voltages. So the loop is the simulator's with the plant replaced by t
 board, whatever the scenario's ``[sensor] model`` says (a board only has encoders).
 
 Timing. Deadlines are absolute, ``t_first + k Ts`` on :func:`time.perf_counter`
-from the start of sample 0, so errors do not accumulate. A sample's *start* is when
-its counts are in hand; its *jitter* is ``|start - deadline|``; its *compute* time
-runs from the start to the voltages written. A deadline is *missed* when the sample
-started more than half a period late or its compute ran past the next deadline. A
-late loop is not made to skip samples; it catches up.
+from the start of sample 0, so errors do not accumulate; a late loop is not made to
+skip samples, it catches up. The statistics are
+:class:`~heli2dof.boards.session.LoopTiming`'s.
 
-Safety. Both voltages go to 0 V and the run stops, with :class:`Interlock` naming
-the reason, when a measured pitch or rate leaves the limits, a value is not finite,
-the board fails or stops answering, the controller raises, or SIGINT/SIGTERM
-arrives. Whatever happens, the last command is 0 V (``try``/``finally``) and the log
-holds its header and complete rows only.
+Safety. The run stops, with :class:`~heli2dof.boards.session.Interlock` naming the
+reason, when a measured pitch or rate leaves the limits, a value is not finite, the
+controller raises, the board fails or stops answering, or the rig reports more
+foreign datagrams than allowed; and on SIGHUP, SIGINT, SIGQUIT or SIGTERM. The
+board's life, the signals, the log and ``timing.json`` are a
+:class:`~heli2dof.boards.session.BoardSession`, which ends every exit path at 0 V
+with the log and the timing written; its docstring lists the paths.
 
 Outputs. ``trajectory.csv`` has the simulator's columns
-(:data:`~heli2dof.engine.result.CSV_COLUMNS`): ``t_s`` is ``k Ts``, the angles and
-rates are the *measured* ones (there is no true state), ``mass_true_kg`` is the
-scenario's schedule at ``t_k``. Rows are appended as the run goes and written to
-disk, complete, at least every :data:`FLUSH_S` seconds. ``timing.json`` holds the
-timing statistics (:meth:`LoopTiming.summary`).
+(:data:`~heli2dof.engine.result.CSV_COLUMNS`) and ``event``: ``t_s`` is ``k Ts``,
+the angles and rates are the *measured* ones (there is no true state),
+``mass_true_kg`` is the scenario's schedule at ``t_k``; the last row is the 0 V of
+the stop, with its reason in ``event``. Rows are appended as the run goes and
+written to disk, complete, at least every
+:data:`~heli2dof.boards.session.FLUSH_S` seconds. ``timing.json`` holds the timing
+statistics and how the run ended.
 """
 
 from __future__ import annotations
 
-import contextlib
-import csv
-import io
-import json
 import math
-import os
-import signal
 import sys
-import threading
 import time
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TextIO
 
 import numpy as np
 
-from heli2dof.boards.base import Board, BoardError, freeze_heap
+from heli2dof.boards.base import Board, freeze_heap
+from heli2dof.boards.session import BoardSession, Interlock, RunOutcome
 from heli2dof.controllers.layout import MASS_HAT
 from heli2dof.controllers.pair import ControllerPair
-from heli2dof.engine.result import CSV_COLUMNS, format_row
 from heli2dof.engine.simulate import kernel_inputs
 from heli2dof.params import MASS, V_PITCH_MAX, V_YAW_MAX
 from heli2dof.scenario import Scenario
 from heli2dof.sensors import S_PITCH0, S_Q_PITCH, S_Q_YAW, S_YAW0, counts_angle, filtered_rates
 
-FLUSH_S = 0.1
-"""The log reaches the disk at least this often (s)."""
-
 STATUS_S = 0.2
 """Period of the live status line (s)."""
 
-EXIT_INTERLOCK = 1
-"""Exit code of a run stopped by an interlock."""
-
-
-class Interlock(Exception):
-    """A safety stop; the message says why, :attr:`exit_code` what the command returns."""
-
-    def __init__(self, message: str, exit_code: int = EXIT_INTERLOCK) -> None:
-        super().__init__(message)
-        self.exit_code = exit_code
+BYTES_PER_SAMPLE = 128
+"""Memory a run takes per sample, at most (B): the references and the timing record
+(64 B kept, 97 B at the peak of building them, measured by ``tests/test_hil.py``)."""
 
 
 @dataclass(frozen=True)
@@ -94,133 +78,17 @@ class Limits:
     rate_deg_s: float = 500.0
 
 
-class LoopTiming:
-    """Start lateness and compute time of every sample, and their statistics."""
-
-    def __init__(self, period_s: float, n: int) -> None:
-        self.period_s = period_s
-        self.start = np.zeros(n)
-        self.end = np.zeros(n)
-        self.n = 0
-
-    def record(self, start: float, end: float) -> None:
-        """Add one sample's start and end (s, :func:`time.perf_counter`)."""
-        self.start[self.n], self.end[self.n] = start, end
-        self.n += 1
-
-    def missed(self) -> int:
-        """Deadlines missed so far (see the module docstring)."""
-        n, ts = self.n, self.period_s
-        if n == 0:
-            return 0
-        deadline = self.start[0] + ts * np.arange(n)
-        late = self.start[:n] - deadline > 0.5 * ts
-        overrun = self.end[:n] > deadline + ts
-        return int(np.count_nonzero(late | overrun))
-
-    def summary(self) -> dict[str, Any]:
-        """The statistics of ``timing.json`` (s, except the counts)."""
-        n, ts = self.n, self.period_s
-        out: dict[str, Any] = {"period_target_s": ts, "samples": n, "deadlines_missed": 0}
-        keys = ("period_mean_s", "jitter_p50_s", "jitter_p99_s", "jitter_max_s")
-        out.update({k: None for k in keys + ("compute_p50_s", "compute_p99_s")})
-        if n == 0:
-            return out
-        start = self.start[:n]
-        jitter = np.abs(start - (start[0] + ts * np.arange(n)))
-        compute = self.end[:n] - start
-        out["period_mean_s"] = float((start[-1] - start[0]) / (n - 1)) if n > 1 else None
-        out["jitter_p50_s"] = float(np.percentile(jitter, 50))
-        out["jitter_p99_s"] = float(np.percentile(jitter, 99))
-        out["jitter_max_s"] = float(jitter.max())
-        out["compute_p50_s"] = float(np.percentile(compute, 50))
-        out["compute_p99_s"] = float(np.percentile(compute, 99))
-        out["deadlines_missed"] = self.missed()
-        return out
-
-
-class TrajectoryLog:
-    """``trajectory.csv`` written as the run goes: complete rows, on disk every ``FLUSH_S``.
-
-    Rows are formatted into memory and written with one ``write`` and a flush, so a
-    process killed at any instant leaves whole rows behind.
-    """
-
-    def __init__(self, path: Path) -> None:
-        self._fh = open(path, "w", newline="", encoding="utf-8")
-        self._buf = io.StringIO()
-        self._writer = csv.writer(self._buf)
-        self._writer.writerow(CSV_COLUMNS)
-        self._last = -math.inf
-        self.flush()
-
-    def append(self, row: np.ndarray, now: float) -> None:
-        """Add one row; write to disk if the last write is ``FLUSH_S`` old."""
-        self._writer.writerow(format_row(row))
-        if now - self._last >= FLUSH_S:
-            self.flush(now)
-
-    def flush(self, now: float | None = None) -> None:
-        """Write the buffered rows to disk."""
-        self._fh.write(self._buf.getvalue())
-        self._fh.flush()
-        self._buf.seek(0)
-        self._buf.truncate()
-        self._last = time.perf_counter() if now is None else now
-
-    def close(self) -> None:
-        """Write what is left and close the file."""
-        self.flush()
-        self._fh.close()
-
-
-@contextlib.contextmanager
-def _signals_to_flag() -> Iterator[dict[str, int | None]]:
-    """Turn SIGINT and SIGTERM into a flag the loop polls (main thread only)."""
-    flag: dict[str, int | None] = {"signal": None}
-    if threading.current_thread() is not threading.main_thread():
-        yield flag
-        return
-
-    def handler(signum: int, _frame: object) -> None:
-        flag["signal"] = signum
-
-    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield flag
-    finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
-
-
-def _status_line(stream: TextIO, t: float, x: tuple, v: np.ndarray, missed: int) -> None:
-    stream.write(
+def _status_line(
+    stream: TextIO, t: float, x: tuple, v: np.ndarray, session: BoardSession
+) -> TextIO | None:
+    """Draw the status line; returns the stream, or ``None`` once the terminal is gone."""
+    foreign = session.foreign_datagrams
+    line = (
         f"\rt {t:7.2f} s  pitch {math.degrees(x[0]):7.2f} deg  yaw {math.degrees(x[2]):7.2f} deg"
-        f"  Vp {v[0]:6.2f} V  Vy {v[1]:6.2f} V  missed {missed}  "
+        f"  Vp {v[0]:6.2f} V  Vy {v[1]:6.2f} V  missed {session.timing.missed()}"
+        + (f"  foreign {foreign}  " if foreign else "  ")
     )
-    stream.flush()
-
-
-@dataclass(frozen=True)
-class RunOutcome:
-    """How a real-time run ended.
-
-    Attributes
-    ----------
-    samples : int
-        Rows logged.
-    stop_reason : str or None
-        The interlock's message, ``None`` when the run completed.
-    exit_code : int
-        0, :data:`EXIT_INTERLOCK`, or 128 + the signal number.
-    timing : dict
-        The contents of ``timing.json``.
-    """
-
-    samples: int
-    stop_reason: str | None
-    exit_code: int
-    timing: dict[str, Any]
+    return stream if _write_quietly(stream, line) else None
 
 
 def _check(x: tuple[float, float, float, float], limits: Limits) -> None:
@@ -296,73 +164,58 @@ class RealtimeRun:
         )
         return x, v, row
 
-    def run(self, board: Board, out_dir: str | Path, status: TextIO | None = None) -> RunOutcome:
-        """Run against an opened board, logging into ``out_dir``; the board is closed after.
+    def run(
+        self,
+        board: Board,
+        out_dir: str | Path,
+        status: TextIO | None = None,
+        max_foreign: int | None = None,
+    ) -> RunOutcome:
+        """Open the board, run, and stop at 0 V whatever happens (:class:`BoardSession`).
 
         Parameters
         ----------
         board : Board
-            Opened with the scenario's sample time; closed, after 0 V, before this returns.
+            Unopened; opened with the scenario's sample time, closed after 0 V.
         out_dir : str or Path
-            An existing folder for ``trajectory.csv`` and ``timing.json``.
+            Folder for ``trajectory.csv`` and ``timing.json`` (created once the board
+            has opened).
         status : text stream, optional
             Where the live one-line status goes (``None``: nowhere).
+        max_foreign : int, optional
+            Stop when the board reports more foreign datagrams than this.
+
+        Raises
+        ------
+        BoardError
+            The board cannot be opened (nothing written).
         """
-        out = Path(out_dir)
         ts, n = self.scenario.sample_time_s, self.scenario.n_samples
-        timing = LoopTiming(ts, n)
-        reason, code, last_status = None, 0, -math.inf
-        log = TrajectoryLog(out / "trajectory.csv")
-        try:
-            with _signals_to_flag() as flag:
-                for k in range(n):
-                    if flag["signal"] is not None:
-                        sig = flag["signal"]
-                        raise Interlock(f"{signal.Signals(sig).name} received", 128 + sig)
-                    try:
-                        counts = board.read_next_sample()
-                        start = time.perf_counter()
-                        x, v, row = self._sample(k, counts)
-                        board.write_voltages(v[0], v[1])
-                    except BoardError as exc:
-                        raise Interlock(str(exc)) from None
-                    end = time.perf_counter()
-                    timing.record(start, end)
-                    log.append(row, end)
-                    if status is not None and end - last_status >= STATUS_S:
-                        _status_line(status, k * ts, x, v, timing.missed())
-                        last_status = end
-        except Interlock as exc:
-            reason, code = str(exc), exc.exit_code
-            reason += f" at t = {timing.n * ts:.3f} s (sample {timing.n})"
-        finally:
-            _zero_and_close(board)
-            log.close()
-            summary = timing.summary()
-            summary.update(board=board.url, stop_reason=reason)
-            _write_json(out / "timing.json", summary)
-            if status is not None:
-                status.write("\n")
-                status.flush()
-        return RunOutcome(samples=timing.n, stop_reason=reason, exit_code=code, timing=summary)
+        session = BoardSession(board, out_dir, ts, n, max_foreign)
+        last_status = -math.inf
+        with session:
+            for k in range(n):
+                counts = session.read()
+                x, v, row = self._sample(k, counts)
+                session.write(v[0], v[1])
+                session.log(row)
+                now = time.perf_counter()
+                if status is not None and now - last_status >= STATUS_S:
+                    status = _status_line(status, k * ts, x, v, session)
+                    last_status = now
+        if status is not None:
+            _write_quietly(status, "\n")
+        return session.outcome
 
 
-def _zero_and_close(board: Board) -> None:
-    """Command 0 V, then close the board (which sends 0 V again where it can confirm it)."""
+def _write_quietly(stream: TextIO, text: str) -> bool:
+    """Write to a terminal that may be gone (SIGHUP: EIO); ``False`` if it is."""
     try:
-        board.write_voltages(0.0, 0.0)
-    except BoardError:
-        pass  # close() tries again; the board may be gone
-    try:
-        board.close()
-    except BoardError as exc:
-        print(f"warning: {exc}", file=sys.stderr)
-
-
-def _write_json(path: Path, data: dict[str, Any]) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+        stream.write(text)
+        stream.flush()
+    except (OSError, ValueError):
+        return False
+    return True
 
 
 def status_stream() -> TextIO | None:

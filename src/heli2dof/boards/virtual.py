@@ -23,7 +23,15 @@ It behaves like the rig seen through a data-acquisition board and an amplifier:
   else delivered after ``latency_s + jitter_s u``, ``u`` uniform on [0, 1), in
   order, from ``numpy.random.default_rng(seed)`` (one or two draws per command).
 - **Watchdog.** No command for ``watchdog_s`` and the motors go to 0 V from that
-  instant; the next reply carries :data:`~heli2dof.boards.protocol.WATCHDOG_TRIPPED`.
+  instant; the next reply carries :data:`~heli2dof.boards.protocol.WATCHDOG_TRIPPED`,
+  and the run's claim lapses.
+- **Ownership.** A run claims the rig and gets a random token; only its commands
+  (from the claim's address, with the token) are obeyed, every other datagram is
+  ignored and counted (:attr:`VirtualHelicopter.foreign`, in every reply). Each
+  claim starts the rig afresh, as a rig set back on its rest pose with the encoders
+  zeroed: the initial state at rest, 0 V, the link's generator re-seeded, so every
+  run on one helicopter sees the same plant and the same link. A release, or the
+  watchdog, ends the claim and leaves the motors at 0 V.
 
 No mechanical stops are modelled (the rig's pitch rests on a stop near -40 deg).
 The wire format is in :mod:`heli2dof.boards.protocol`.
@@ -32,7 +40,9 @@ The wire format is in :mod:`heli2dof.boards.protocol`.
 from __future__ import annotations
 
 import collections
+import contextlib
 import math
+import secrets
 import selectors
 import socket
 import time
@@ -48,6 +58,13 @@ from heli2dof.engine.simulate import kernel_inputs
 from heli2dof.params import V_PITCH_MAX, V_YAW_MAX
 from heli2dof.scenario import Scenario
 from heli2dof.sensors import S_PITCH0, S_Q_PITCH, S_Q_YAW, S_YAW0, encoder_counts
+
+RECEIVE_BATCH = 256
+"""Datagrams read per wake-up at most, so a flood cannot starve the watchdog and the link."""
+
+RECEIVE_BUFFER_BYTES = 1 << 20
+"""Socket receive buffer asked for (the kernel may cap it): a burst of foreign datagrams
+should not crowd out the owner's."""
 
 
 @dataclass(frozen=True)
@@ -116,20 +133,17 @@ class VirtualHelicopter:
         )
         cfg = inputs.sensor_cfg
         self._encoders = (cfg[S_PITCH0], cfg[S_Q_PITCH], cfg[S_YAW0], cfg[S_Q_YAW])
-        self._x = tuple(float(v) for v in inputs.x0)
-        self._steps = 0
-        self._t0: float | None = None
-        self._v = (0.0, 0.0)
-        self._v_last = (0.0, 0.0)
-        self._last_command: float | None = None
-        self._tripped = False
-        self._diverged = False
+        self._x0 = tuple(float(v) for v in inputs.x0)
         self.watchdog_s = watchdog_s
         self.link = link
-        self._rng = np.random.default_rng(link.seed)
+        self._owner: tuple[object, int] | None = None
+        self.foreign = 0
         self._queue: collections.deque[tuple[float, P.Request, tuple]] = collections.deque()
+        self._reset()
         self._stop = False
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        with contextlib.suppress(OSError):  # room for a burst of foreign datagrams
+            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
         self._sock.bind((host, port))
         self._sock.setblocking(False)
         self.host, self.port = self._sock.getsockname()[:2]
@@ -139,6 +153,20 @@ class VirtualHelicopter:
         is_diverged(self._x)
 
     # ------------------------------------------------------------------ plant
+
+    def _reset(self) -> None:
+        """The rig as a new claim finds it: the initial state at rest, 0 V, the link's
+        generator re-seeded, nothing in flight."""
+        self._x = self._x0
+        self._steps = 0
+        self._t0: float | None = None
+        self._v = (0.0, 0.0)
+        self._v_last = (0.0, 0.0)
+        self._last_command: float | None = None
+        self._tripped = False
+        self._diverged = False
+        self._rng = np.random.default_rng(self.link.seed)
+        self._queue.clear()
 
     def _catch_up(self, wall: float) -> None:
         """Advance the plant to ``round((wall - t0) / step_s)`` steps."""
@@ -171,10 +199,12 @@ class VirtualHelicopter:
             self._v = (0.0, 0.0)
             self._tripped = True
 
-    def _reply(self, req: P.Request, flags: int) -> bytes:
+    def _reply(self, req: P.Request, flags: int, token: int = 0) -> bytes:
         p0, qp, y0, qy = self._encoders
         if self._diverged:
             flags |= P.DIVERGED
+        if self.owned:
+            flags |= P.OWNED
         return P.pack_reply(
             P.Reply(
                 kind=req.kind,
@@ -185,21 +215,54 @@ class VirtualHelicopter:
                 yaw_counts=encoder_counts(self._x[2], y0, qy) if not self._diverged else 0,
                 v_pitch_last=self._v_last[0],
                 v_yaw_last=self._v_last[1],
+                token=token,
+                foreign=self.foreign,
+                watchdog_s=self.watchdog_s,
             )
         )
 
-    def handle(self, req: P.Request, wall: float) -> bytes:
-        """Process one delivered request at wall time ``wall`` (s); return the reply."""
+    @property
+    def owned(self) -> bool:
+        """Whether a run holds the claim (claimed, not released, watchdog not expired)."""
+        return self._owner is not None and not self._tripped
+
+    def is_owner(self, token: int, addr: object) -> bool:
+        """Whether ``token`` from ``addr`` is the current (or lapsed) claim's."""
+        return self._owner is not None and self._owner == (addr, token)
+
+    def handle(self, req: P.Request, wall: float, addr: object = None) -> bytes | None:
+        """Process one delivered request from ``addr`` at wall time ``wall`` (s).
+
+        Returns the reply, or ``None`` for a foreign request, which is ignored and
+        counted (see :mod:`heli2dof.boards.protocol`).
+        """
         self._check_watchdog(wall)
         self._catch_up(wall)
         flags = P.WATCHDOG_TRIPPED if self._tripped else 0
-        if req.kind == P.COMMAND:
-            if self._t0 is None:
-                self._t0 = wall
-            self._tripped = False
-            self._v_last = (req.v_pitch, req.v_yaw)
-            self._v = self._amplifier(*self._v_last)
-            self._last_command = wall
+        if req.kind == P.STATUS:
+            return self._reply(req, flags)
+        if req.kind == P.CLAIM:
+            if self.owned:
+                self.foreign += 1
+                return self._reply(req, flags | P.REFUSED)
+            self._reset()
+            self._owner = (addr, secrets.randbits(64) | 1)
+            self.foreign = 0
+            return self._reply(req, 0, token=self._owner[1])
+        if not self.is_owner(req.token, addr):
+            self.foreign += 1
+            return None
+        if req.kind == P.RELEASE:
+            self._owner = None
+            self._v = (0.0, 0.0)
+            return self._reply(req, flags)
+        if self._tripped:  # the claim lapsed: stay at 0 V until a new claim
+            return self._reply(req, flags | P.REFUSED)
+        if self._t0 is None:
+            self._t0 = wall
+        self._v_last = (req.v_pitch, req.v_yaw)
+        self._v = self._amplifier(*self._v_last)
+        self._last_command = wall
         return self._reply(req, flags)
 
     @property
@@ -215,31 +278,37 @@ class VirtualHelicopter:
     # ------------------------------------------------------------------ serving
 
     def _receive(self, wall: float) -> None:
-        while True:
+        for _ in range(RECEIVE_BATCH):
             try:
                 data, addr = self._sock.recvfrom(256)
             except BlockingIOError:
                 return
             req = P.unpack_request(data)
             if req is None:
+                self.foreign += 1
                 continue
-            if req.kind == P.STATUS:
-                self._sock.sendto(self.handle(req, wall), addr)
+            if req.kind != P.COMMAND or not self.is_owner(req.token, addr):
+                self._send(self.handle(req, wall, addr), addr)
                 continue
             link = self.link
             if link.loss and self._rng.random() < link.loss:
                 continue
             delay = link.latency_s + (link.jitter_s * self._rng.random() if link.jitter_s else 0.0)
             if not self._queue and delay == 0.0:
-                self._sock.sendto(self.handle(req, wall), addr)
+                self._send(self.handle(req, wall, addr), addr)
                 continue
             due = max(wall + delay, self._queue[-1][0]) if self._queue else wall + delay
             self._queue.append((due, req, addr))
 
+    def _send(self, reply: bytes | None, addr: object) -> None:
+        if reply is not None:
+            with contextlib.suppress(OSError):  # a sender that is gone is not our problem
+                self._sock.sendto(reply, addr)
+
     def _deliver(self, wall: float) -> None:
         while self._queue and self._queue[0][0] <= wall:
             due, req, addr = self._queue.popleft()
-            self._sock.sendto(self.handle(req, due), addr)
+            self._send(self.handle(req, due, addr), addr)
 
     def stop(self) -> None:
         """Make :meth:`serve` return (from a signal handler or another thread)."""

@@ -1,12 +1,16 @@
 """The board that talks to a virtual helicopter (``virtual://HOST:PORT``).
 
-Each read sends a command carrying the voltages now held (so it also reloads the
-helicopter's watchdog) and waits up to ``timeout_s`` for the reply of the same
-sequence number, dropping older replies; there is no retransmission, since a late
-sample is of no use to a controller: a missing reply is a :class:`BoardError`.
-Writes are sent without waiting. :meth:`VirtualBoard.close` sends 0 V until one is
-acknowledged (up to :data:`ZERO_TRIES` times). Timed reads are paced by the wall
-clock (:class:`~heli2dof.boards.base.Pacer`).
+:meth:`VirtualBoard.open` claims the rig (protocol version 2: the claim's random
+token goes with every later command, and a rig claimed by another run is refused
+with a message that says so). Each read sends a command carrying the voltages now
+held (so it also reloads the helicopter's watchdog) and waits up to ``timeout_s``
+for the reply of the same sequence number, dropping older replies; there is no
+retransmission, since a late sample is of no use to a controller: a missing reply
+is a :class:`BoardError`. Writes are sent without waiting.
+:meth:`VirtualBoard.close` sends 0 V until one is acknowledged (up to
+:data:`ZERO_TRIES` times), then releases the claim, so that the next run can claim
+the rig. Timed reads are paced by the wall clock
+(:class:`~heli2dof.boards.base.Pacer`).
 """
 
 from __future__ import annotations
@@ -39,13 +43,24 @@ class VirtualBoard:
         self._seq = 0
         self._held = (0.0, 0.0)
         self._pacer: Pacer | None = None
+        self._token = 0
         self.zero_confirmed = False
         self.last_reply: P.Reply | None = None
+
+    @property
+    def foreign_datagrams(self) -> int | None:
+        """Datagrams the helicopter ignored since this run's claim (from its last reply)."""
+        return None if self.last_reply is None else self.last_reply.foreign
+
+    @property
+    def watchdog_s(self) -> float | None:
+        """The helicopter's watchdog time (s), as its last reply gives it."""
+        return None if self.last_reply is None else self.last_reply.watchdog_s
 
     def _send(self, kind: int, v_pitch: float, v_yaw: float) -> int:
         self._seq += 1
         try:
-            self._sock.send(P.pack_request(kind, self._seq, v_pitch, v_yaw))
+            self._sock.send(P.pack_request(kind, self._seq, self._token, v_pitch, v_yaw))
         except OSError as exc:
             raise BoardError(f"{self.url}: cannot send ({exc.strerror or exc})") from None
         return self._seq
@@ -70,16 +85,32 @@ class VirtualBoard:
                 return reply
         raise BoardError(f"{self.url}: no answer within {timeout_s * 1e3:g} ms")
 
-    def open(self, sample_time_s: float) -> None:
-        """Connect and check that the helicopter answers a status query."""
+    def connect(self) -> None:
+        """Open the socket to the helicopter (no claim: enough for :meth:`status`)."""
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self._sock.connect((self.host, self.port))
         except OSError as exc:
             self._sock.close()
+            self._sock = None
             raise BoardError(f"{self.url}: cannot connect ({exc.strerror or exc})") from None
+
+    def open(self, sample_time_s: float) -> None:
+        """Connect and claim the rig; raises :class:`BoardError` if another run holds it."""
+        self.connect()
+        try:
+            reply = self._exchange(P.CLAIM, 0.0, 0.0, self.timeout_s)
+        except BoardError:
+            self.disconnect()
+            raise
+        if reply.flags & P.REFUSED:
+            self.disconnect()
+            raise BoardError(
+                f"{self.url}: the rig is claimed by another run (it is free when that run "
+                f"ends, or {reply.watchdog_s * 1e3:g} ms after its last command)"
+            )
+        self._token = reply.token
         self._pacer = Pacer(sample_time_s)
-        self.status()
 
     def status(self) -> P.Reply:
         """Ask for the helicopter's state without commanding anything."""
@@ -91,7 +122,10 @@ class VirtualBoard:
         if reply.flags & P.DIVERGED:
             raise BoardError(f"{self.url}: the virtual plant diverged")
         if reply.flags & P.WATCHDOG_TRIPPED:
-            raise BoardError(f"{self.url}: the helicopter's watchdog expired (motors at 0 V)")
+            raise BoardError(
+                f"{self.url}: the helicopter's watchdog expired: no command for "
+                f"{reply.watchdog_s * 1e3:g} ms (motors at 0 V, claim lapsed)"
+            )
         return reply.pitch_counts, reply.yaw_counts
 
     def read_next_sample(self) -> tuple[int, int]:
@@ -105,17 +139,20 @@ class VirtualBoard:
         self._send(P.COMMAND, *self._held)
 
     def close(self) -> None:
-        """Send 0 V until acknowledged (sets :attr:`zero_confirmed`), then release the socket."""
+        """Send 0 V until acknowledged (sets :attr:`zero_confirmed`), release the claim
+        (the helicopter then holds 0 V whatever it last received), close the socket."""
         if self._sock is None:
             return
         self._held = (0.0, 0.0)
-        for _ in range(ZERO_TRIES):
-            try:
-                self._exchange(P.COMMAND, 0.0, 0.0, min(self.timeout_s, 0.02))
-            except BoardError:
-                continue
-            self.zero_confirmed = True
-            break
+        for kind in (P.COMMAND, P.RELEASE):
+            for _ in range(ZERO_TRIES):
+                try:
+                    self._exchange(kind, 0.0, 0.0, min(self.timeout_s, 0.02))
+                except BoardError:
+                    continue
+                self.zero_confirmed |= kind == P.COMMAND
+                break
+        self._token = 0
         self.disconnect()
 
     def disconnect(self) -> None:
