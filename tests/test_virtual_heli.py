@@ -129,9 +129,9 @@ def test_protocol_round_trip_and_rejects_foreign_datagrams():
     assert len(data) == P.REQUEST.size == 40
     assert P.unpack_request(data) == P.Request(P.COMMAND, 2**63 + 5, 2**64 - 1, -3.5, 1e-300)
     reply = P.Reply(
-        P.CLAIM, P.WATCHDOG_TRIPPED | P.OWNED, 9, 1.25, -4096, 2**40, 0.0, -1.0, 7, 3, 0.1
+        P.CLAIM, P.WATCHDOG_TRIPPED | P.OWNED, 9, 1.25, -4096, 2**40, 0.0, -1.0, 7, 3, 0.1, 5
     )
-    assert P.REPLY.size == 80
+    assert P.REPLY.size == 82
     assert P.unpack_reply(P.pack_reply(reply)) == reply
     assert P.unpack_request(b"H2DX" + data[4:]) is None
     assert P.unpack_request(data[:4] + bytes([1]) + data[5:]) is None  # version 1
@@ -157,12 +157,19 @@ def _exchange(sock, kind, seq, vp=0.0, vy=0.0, timeout=0.5, token=0):
             return reply
 
 
+def _claim(sock, host):
+    """Claim the rig; the socket then talks to the run's own port. Returns the token."""
+    reply = _exchange(sock, P.CLAIM, 0)
+    sock.connect((host, reply.port))
+    return reply.token
+
+
 def test_watchdog_over_the_socket():
     """A live helicopter left without commands reports the trip and holds 0 V."""
     with VirtualHeliProcess(["--watchdog-ms", "50"]) as heli:
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sock.connect((heli.host, heli.port))
-        token = _exchange(sock, P.CLAIM, 0).token
+        token = _claim(sock, heli.host)
         assert not _exchange(sock, P.COMMAND, 1, 20.0, 10.0, token=token).flags & P.WATCHDOG_TRIPPED
         assert not _exchange(sock, P.STATUS, 2).flags & P.WATCHDOG_TRIPPED  # well within 50 ms
         time.sleep(0.3)
@@ -183,7 +190,7 @@ def test_seeded_loss_drops_the_same_commands():
         with VirtualHeliProcess(["--loss", "0.3", "--seed", str(seed)]) as heli:
             sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             sock.connect((heli.host, heli.port))
-            token = _exchange(sock, P.CLAIM, 0).token
+            token = _claim(sock, heli.host)
             out = []
             for i in range(60):
                 sock.send(P.pack_request(P.COMMAND, 2 * i, token, float(i + 1), 0.0))

@@ -15,7 +15,7 @@ offset  type     field
 32      float64  yaw motor voltage (V); used by a command only
 ======  =======  ==========================================================
 
-Reply, 80 bytes (``<4sBBHQdqqddQQd``):
+Reply, 82 bytes (``<4sBBHQdqqddQQdH``):
 
 ======  =======  ==========================================================
 offset  type     field
@@ -34,14 +34,19 @@ offset  type     field
 56      uint64   token granted (in the reply to a granted claim; 0 in every other reply)
 64      uint64   foreign datagrams ignored since the last claim
 72      float64  the helicopter's watchdog time (s)
+80      uint16   the run's own port (in the reply to a granted claim; 0 otherwise)
 ======  =======  ==========================================================
 
-Ownership. A run *claims* the rig and gets a random token; from then on only
-commands from the claim's sender address carrying that token are obeyed. Any other
-datagram (a command from another address or with another token, a claim while the
-rig is owned, a release without the token, anything malformed or of another
-version) is ignored, not answered, and counted in the *foreign* field; a refused
-claim is answered with :data:`REFUSED` so a second run can say why. The owner's
+Ownership. A run *claims* the rig on the public port and gets a random token and a
+port of its own: a socket connected to the claim's address, to which the kernel
+delivers nothing from anywhere else, so a flood of the public port cannot crowd out
+the run's datagrams. From then on the run sends everything to its port, and only
+its commands carrying the token are obeyed. Any other datagram (on the public port
+anything but a status query or a claim; on the run's port a datagram without the
+token; a claim while the rig is owned; anything malformed or of another version) is
+ignored, not answered, and counted in the *foreign* field; a refused claim is
+answered with :data:`REFUSED` so a second run can say why. A claim repeated from
+the owner's address (its reply was lost) gets the same token and port. The owner's
 *release* (with its token) ends the claim. The claim also lapses when the watchdog
 expires; the owner's later commands are then refused (answered with
 :data:`WATCHDOG_TRIPPED` and :data:`REFUSED`) and the rig stays at 0 V until a new
@@ -69,7 +74,7 @@ REFUSED = 8
 """Flag: this request was not obeyed (a claim while owned, or the lapsed owner's command)."""
 
 REQUEST = struct.Struct("<4sBBHQQdd")
-REPLY = struct.Struct("<4sBBHQdqqddQQd")
+REPLY = struct.Struct("<4sBBHQdqqddQQdH")
 
 
 class Request(NamedTuple):
@@ -96,6 +101,7 @@ class Reply(NamedTuple):
     token: int
     foreign: int
     watchdog_s: float
+    port: int
 
 
 def pack_request(kind: int, seq: int, token: int, v_pitch: float, v_yaw: float) -> bytes:

@@ -59,12 +59,12 @@ from heli2dof.params import V_PITCH_MAX, V_YAW_MAX
 from heli2dof.scenario import Scenario
 from heli2dof.sensors import S_PITCH0, S_Q_PITCH, S_Q_YAW, S_YAW0, encoder_counts
 
-RECEIVE_BATCH = 256
-"""Datagrams read per wake-up at most, so a flood cannot starve the watchdog and the link."""
+RECEIVE_BATCH = 64
+"""Datagrams read from the run's socket per wake-up at most."""
 
-RECEIVE_BUFFER_BYTES = 1 << 20
-"""Socket receive buffer asked for (the kernel may cap it): a burst of foreign datagrams
-should not crowd out the owner's."""
+PUBLIC_BATCH = 16
+"""Datagrams read from the public port per wake-up at most: a flood there delays the
+run's next datagram by this many rejections (some 10 us each), no more."""
 
 
 @dataclass(frozen=True)
@@ -142,11 +142,13 @@ class VirtualHelicopter:
         self._reset()
         self._stop = False
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        with contextlib.suppress(OSError):  # room for a burst of foreign datagrams
-            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
         self._sock.bind((host, port))
         self._sock.setblocking(False)
         self.host, self.port = self._sock.getsockname()[:2]
+        self._sel = selectors.DefaultSelector()
+        self._sel.register(self._sock, selectors.EVENT_READ, "public")
+        self._run_sock: socket.socket | None = None
+        self._run_port = 0
         # load every compiled function before serving, not at the first datagrams
         hold_voltages(self._x, 0, 0, 0.0, 0.0, self._h, *self._plant)
         encoder_counts(self._x[0], self._encoders[0], self._encoders[1])
@@ -218,6 +220,7 @@ class VirtualHelicopter:
                 token=token,
                 foreign=self.foreign,
                 watchdog_s=self.watchdog_s,
+                port=self._run_port if token else 0,
             )
         )
 
@@ -242,12 +245,15 @@ class VirtualHelicopter:
         if req.kind == P.STATUS:
             return self._reply(req, flags)
         if req.kind == P.CLAIM:
+            if self.owned and self._owner[0] == addr:  # the same run again: its reply was lost
+                return self._reply(req, 0, token=self._owner[1])
             if self.owned:
                 self.foreign += 1
                 return self._reply(req, flags | P.REFUSED)
             self._reset()
             self._owner = (addr, secrets.randbits(64) | 1)
             self.foreign = 0
+            self._run_port = self._open_run_socket(addr)
             return self._reply(req, 0, token=self._owner[1])
         if not self.is_owner(req.token, addr):
             self.foreign += 1
@@ -277,38 +283,76 @@ class VirtualHelicopter:
 
     # ------------------------------------------------------------------ serving
 
-    def _receive(self, wall: float) -> None:
-        for _ in range(RECEIVE_BATCH):
+    def _open_run_socket(self, addr: object) -> int:
+        """A socket for the claiming run alone, connected to its address so that the
+        kernel delivers nothing else to it; returns its port (0 in-process, no address)."""
+        self._close_run_socket()
+        if addr is None:
+            return 0
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.bind((self.host, 0))
+        sock.connect(addr)
+        sock.setblocking(False)
+        self._sel.register(sock, selectors.EVENT_READ, "run")
+        self._run_sock = sock
+        return sock.getsockname()[1]
+
+    def _close_run_socket(self) -> None:
+        if self._run_sock is not None:
+            self._sel.unregister(self._run_sock)
+            self._run_sock.close()
+            self._run_sock = None
+
+    def _receive_public(self, wall: float) -> None:
+        """The public port answers status queries and claims; anything else is foreign."""
+        for _ in range(PUBLIC_BATCH):
             try:
                 data, addr = self._sock.recvfrom(256)
-            except BlockingIOError:
+            except OSError:  # nothing more (or an ICMP error of an earlier reply)
+                return
+            req = P.unpack_request(data)
+            if req is None or req.kind not in (P.STATUS, P.CLAIM):
+                self.foreign += 1
+                continue
+            reply = self.handle(req, wall, addr)
+            with contextlib.suppress(OSError):  # a sender that is gone is not our problem
+                self._sock.sendto(reply, addr)
+
+    def _receive_run(self, wall: float) -> None:
+        """The run's own socket: its commands go through the simulated link."""
+        sock = self._run_sock
+        addr = sock.getpeername()
+        for _ in range(RECEIVE_BATCH):
+            try:
+                data = sock.recv(256)
+            except OSError:  # nothing more, or the run is gone (ICMP port unreachable)
                 return
             req = P.unpack_request(data)
             if req is None:
                 self.foreign += 1
                 continue
             if req.kind != P.COMMAND or not self.is_owner(req.token, addr):
-                self._send(self.handle(req, wall, addr), addr)
+                self._reply_to_run(self.handle(req, wall, addr))
                 continue
             link = self.link
             if link.loss and self._rng.random() < link.loss:
                 continue
             delay = link.latency_s + (link.jitter_s * self._rng.random() if link.jitter_s else 0.0)
             if not self._queue and delay == 0.0:
-                self._send(self.handle(req, wall, addr), addr)
+                self._reply_to_run(self.handle(req, wall, addr))
                 continue
             due = max(wall + delay, self._queue[-1][0]) if self._queue else wall + delay
             self._queue.append((due, req, addr))
 
-    def _send(self, reply: bytes | None, addr: object) -> None:
-        if reply is not None:
-            with contextlib.suppress(OSError):  # a sender that is gone is not our problem
-                self._sock.sendto(reply, addr)
+    def _reply_to_run(self, reply: bytes | None) -> None:
+        if reply is not None and self._run_sock is not None:
+            with contextlib.suppress(OSError):
+                self._run_sock.send(reply)
 
     def _deliver(self, wall: float) -> None:
         while self._queue and self._queue[0][0] <= wall:
             due, req, addr = self._queue.popleft()
-            self._send(self.handle(req, due, addr), addr)
+            self._reply_to_run(self.handle(req, due, addr))
 
     def stop(self) -> None:
         """Make :meth:`serve` return (from a signal handler or another thread)."""
@@ -316,27 +360,27 @@ class VirtualHelicopter:
 
     def serve(self, ready: Callable[[VirtualHelicopter], None] | None = None) -> None:
         """Answer datagrams until :meth:`stop` is called; ``ready(self)`` once listening."""
-        sel = selectors.DefaultSelector()
-        sel.register(self._sock, selectors.EVENT_READ)
         freeze_heap()
         if ready is not None:
             ready(self)
-        try:
-            while not self._stop:
-                now = time.perf_counter()
-                wake = now + 0.05
-                if self._queue:
-                    wake = min(wake, self._queue[0][0])
-                if self._last_command is not None and not self._tripped:
-                    wake = min(wake, self._last_command + self.watchdog_s)
-                if sel.select(max(0.0, wake - now)):
-                    self._receive(time.perf_counter())
-                now = time.perf_counter()
-                self._deliver(now)
-                self._check_watchdog(now)
-        finally:
-            sel.close()
+        while not self._stop:
+            now = time.perf_counter()
+            wake = now + 0.05
+            if self._queue:
+                wake = min(wake, self._queue[0][0])
+            if self._last_command is not None and not self._tripped:
+                wake = min(wake, self._last_command + self.watchdog_s)
+            ready_now = {key.data for key, _ in self._sel.select(max(0.0, wake - now))}
+            if "run" in ready_now:  # the run first, so a flood of the public port waits
+                self._receive_run(time.perf_counter())
+            if "public" in ready_now:
+                self._receive_public(time.perf_counter())
+            now = time.perf_counter()
+            self._deliver(now)
+            self._check_watchdog(now)
 
     def close(self) -> None:
-        """Release the socket."""
+        """Release the sockets."""
+        self._close_run_socket()
+        self._sel.close()
         self._sock.close()

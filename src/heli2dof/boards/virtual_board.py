@@ -24,6 +24,10 @@ from heli2dof.boards.base import BoardError, Pacer
 ZERO_TRIES = 20
 """How many times :meth:`VirtualBoard.close` sends 0 V before it gives up."""
 
+CLAIM_TRIES = 10
+"""How many times :meth:`VirtualBoard.open` sends its claim (a flood of the public port
+can drop some) before it gives up."""
+
 
 class VirtualBoard:
     """Client of :class:`~heli2dof.boards.virtual.VirtualHelicopter`.
@@ -98,11 +102,14 @@ class VirtualBoard:
     def open(self, sample_time_s: float) -> None:
         """Connect and claim the rig; raises :class:`BoardError` if another run holds it."""
         self.connect()
-        try:
-            reply = self._exchange(P.CLAIM, 0.0, 0.0, self.timeout_s)
-        except BoardError:
-            self.disconnect()
-            raise
+        for attempt in range(CLAIM_TRIES):
+            try:
+                reply = self._exchange(P.CLAIM, 0.0, 0.0, min(self.timeout_s, 0.1))
+                break
+            except BoardError:
+                if attempt == CLAIM_TRIES - 1:
+                    self.disconnect()
+                    raise
         if reply.flags & P.REFUSED:
             self.disconnect()
             raise BoardError(
@@ -110,6 +117,11 @@ class VirtualBoard:
                 f"ends, or {reply.watchdog_s * 1e3:g} ms after its last command)"
             )
         self._token = reply.token
+        try:
+            self._sock.connect((self.host, reply.port))  # the run's own port from now on
+        except OSError as exc:
+            self.disconnect()
+            raise BoardError(f"{self.url}: cannot connect ({exc.strerror or exc})") from None
         self._pacer = Pacer(sample_time_s)
 
     def status(self) -> P.Reply:
