@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import pty
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -297,9 +300,14 @@ def test_helicopter_killed_mid_run(files):
     assert done.returncode == 1 and len(log) >= 100
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.parametrize(
+    "sig", [signal.SIGHUP, signal.SIGTERM, signal.SIGINT, signal.SIGQUIT], ids=lambda s: s.name
+)
 def test_signal_to_the_runner(files, sig):
-    """SIGTERM, or Ctrl-C's SIGINT: 0 V, one line, exit 128 + the signal."""
+    """SIGHUP (a closed terminal), SIGTERM, Ctrl-C's SIGINT, SIGQUIT: the rig's last
+    command received is 0 V, the log's last row is that 0 V, timing.json is written,
+    one line, exit 128 + the signal. The helicopter's watchdog is 2 s, far longer than
+    the run lasts after the signal, so it cannot be what stopped the motors."""
     out = files / "term"
     with VirtualHeliProcess(["--scenario", str(files / "gentle.toml"), *PATIENT_HELI]) as heli:
         runner = start_hil(files / "gentle.toml", heli.url, out, *PATIENT)
@@ -307,9 +315,218 @@ def test_signal_to_the_runner(files, sig):
         runner.send_signal(sig)
         stdout, stderr = runner.communicate(timeout=30)
         status = heli.status()
+    assert not status.flags & P.WATCHDOG_TRIPPED
     done = subprocess.CompletedProcess(runner.args, runner.returncode, stdout, stderr)
     log = assert_stopped(done, f"{sig.name} received", out, status)
     assert done.returncode == 128 + sig and len(log) >= 100
+    timing = json.loads((out / "timing.json").read_text())
+    assert timing["board_watchdog_s"] == 2.0 and timing["zero_volts_confirmed"] is True
+
+
+def test_closing_the_terminal(files):
+    """The terminal goes away (its master side closed), then SIGHUP, as an SSH drop
+    does: the live status line can no longer be written, and still the run stops at
+    0 V with its log and timing, exit 129."""
+    out = files / "hup"
+    master, slave = pty.openpty()
+    with VirtualHeliProcess(["--scenario", str(files / "gentle.toml"), *PATIENT_HELI]) as heli:
+        runner = subprocess.Popen(
+            hil_command(files / "gentle.toml", heli.url, out, *PATIENT),
+            stdin=slave,
+            stdout=slave,
+            stderr=slave,
+            start_new_session=True,
+        )
+        os.close(slave)
+        _wait_for_rows(out / "trajectory.csv", 100)
+        os.read(master, 4096)  # the status line was being drawn
+        os.close(master)
+        runner.send_signal(signal.SIGHUP)
+        code = runner.wait(timeout=30)
+        status = heli.status()
+    assert code == 128 + signal.SIGHUP
+    assert (status.v_pitch_last, status.v_yaw_last) == (0.0, 0.0)
+    log, last = read_log(out / "trajectory.csv")
+    assert last[1:3] == (0.0, 0.0) and "SIGHUP received" in last[3]
+    assert json.loads((out / "timing.json").read_text())["samples"] == len(log)
+
+
+FLOOD = """
+import socket, struct, sys, time
+host, port, seconds = sys.argv[1], int(sys.argv[2]), float(sys.argv[3])
+request = struct.Struct("<4sBBHQQdd").pack  # protocol 2, written out: no package import
+junk = [request(b"H2DV", 2, 0, 0, i, i * 7919, -24.0, 24.0) for i in range(50)]
+junk += [request(b"H2DV", 2, 3, 0, 0, 0, 0.0, 0.0), request(b"H2DV", 2, 2, 0, 0, 0, 0.0, 0.0)]
+junk += [b"H2DV", b"x" * 40, request(b"H2DV", 1, 0, 0, 0, 0, -24.0, 24.0)]
+sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+sock.connect((host, port))
+sent, end = 0, time.monotonic() + seconds
+while time.monotonic() < end:
+    for datagram in junk:
+        try:
+            sock.send(datagram)
+            sent += 1
+        except OSError:
+            pass
+print(sent)
+"""
+
+
+def tracking_rms_deg(log):
+    """RMS tracking error (deg) of pitch and yaw in a board run's log."""
+    return np.degrees(np.sqrt(np.mean((log[:, 1:3] - log[:, 5:7]) ** 2, axis=0)))
+
+
+def test_a_flood_from_another_process_is_ignored_and_counted(files):
+    """A second process sends as fast as it can to the rig during a run: -24 V / +24 V
+    commands with made-up tokens and sequence numbers, claims, releases and junk. The
+    run completes and tracks as a run without the flood does (both within the live
+    tolerance of the offline simulation, so their RMS tracking errors agree within the
+    sum of the two tolerances);
+    the foreign datagrams are counted and reported; a second run on the same
+    helicopter afterwards works."""
+    scenario = load_scenario(files / "gentle.toml").replace(duration_s=2.0)
+    expected = simulate(scenario)
+    runs = {}
+    with VirtualHeliProcess(["--scenario", str(files / "gentle.toml"), *PATIENT_HELI]) as heli:
+        for name in ("flood", "quiet"):
+            out = files / name
+            runner = start_hil(files / "gentle.toml", heli.url, out, "--duration", "2", *PATIENT)
+            if name == "flood":
+                _wait_for_rows(out / "trajectory.csv", 20)
+                flood = subprocess.run(
+                    [sys.executable, "-c", FLOOD, heli.host, str(heli.port), "1.0"],
+                    capture_output=True,
+                    text=True,
+                    timeout=60,
+                )
+                sent = int(flood.stdout)
+            stdout, stderr = runner.communicate(timeout=60)
+            runs[name] = (runner.returncode, stdout, stderr, heli.status())
+    code, stdout, stderr, status = runs["flood"]
+    assert code == 0 and stderr == "", stderr
+    timing = json.loads((files / "flood" / "timing.json").read_text())
+    foreign = timing["foreign_datagrams"]
+    assert 0 < foreign <= sent and foreign == status.foreign
+    assert f"; {foreign} foreign datagrams ignored -> " in stdout
+    quiet_code, quiet_stdout, _, quiet_status = runs["quiet"]
+    assert quiet_code == 0 and "foreign" not in quiet_stdout and quiet_status.foreign == 0
+    x0, q = expected.x[0], 2 * np.pi / np.array([4096, 8192])
+    truth = np.column_stack(
+        [
+            [quantize(v, x0[0], q[0]) for v in expected.x[:, 0]],
+            [quantize(v, x0[2], q[1]) for v in expected.x[:, 2]],
+        ]
+    )
+    rms, tolerance = {}, {}
+    for name in runs:
+        log, last = read_log(files / name / "trajectory.csv")
+        assert len(log) == 1000 and last[1:3] == (0.0, 0.0)
+        lateness = json.loads((files / name / "timing.json").read_text())["jitter_max_s"]
+        tolerance[name] = live_tolerance_deg(lateness)
+        error_deg = np.degrees(np.abs(log[:, 1:3] - truth))
+        assert error_deg.max() <= tolerance[name], (name, error_deg.max(axis=0))
+        rms[name] = tracking_rms_deg(log)
+    # |rms(a) - rms(b)| <= max |a - b| <= the two tolerances: the metrics agree as the logs do
+    np.testing.assert_allclose(rms["flood"], rms["quiet"], rtol=0, atol=sum(tolerance.values()))
+
+
+def test_a_rig_in_use_refuses_a_second_run(files):
+    """While one run holds the rig, another is refused at once with one line; the first
+    goes on undisturbed."""
+    first_out, second_out = files / "first", files / "second"
+    with VirtualHeliProcess(["--scenario", str(files / "gentle.toml"), *PATIENT_HELI]) as heli:
+        first = start_hil(files / "gentle.toml", heli.url, first_out, "--duration", "3", *PATIENT)
+        _wait_for_rows(first_out / "trajectory.csv", 20)
+        second = run_hil(files / "gentle.toml", heli.url, second_out, *PATIENT)
+        first.send_signal(signal.SIGTERM)
+        first.communicate(timeout=30)
+    lines = second.stderr.strip().splitlines()
+    assert second.returncode == 1 and len(lines) == 1
+    assert "the rig is claimed by another run" in lines[0] and not second_out.exists()
+    assert "SIGTERM received" in json.loads((first_out / "timing.json").read_text())["stop_reason"]
+
+
+def test_stop_on_foreign_datagrams(files):
+    """--max-foreign N: the run stops once the rig has ignored more than N."""
+    out = files / "foreign"
+    with VirtualHeliProcess(["--scenario", str(files / "gentle.toml"), *PATIENT_HELI]) as heli:
+        runner = start_hil(files / "gentle.toml", heli.url, out, "--max-foreign", "10", *PATIENT)
+        _wait_for_rows(out / "trajectory.csv", 20)
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        for _ in range(11):
+            sock.sendto(b"not a request", (heli.host, heli.port))
+        sock.close()
+        stdout, stderr = runner.communicate(timeout=30)
+        status = heli.status()
+    done = subprocess.CompletedProcess(runner.args, runner.returncode, stdout, stderr)
+    assert_stopped(
+        done, "11 foreign datagrams ignored by the rig, beyond the limit of 10", out, status
+    )
+    assert done.returncode == 1
+
+
+def test_non_finite_voltages_never_reach_the_board(tmp_path, monkeypatch):
+    """A controller that returns NaN (injected at its 50th sample): the run stops there
+    with the interlock, and the board never received a non-finite voltage."""
+    from heli2dof.controllers.pair import ControllerPair
+
+    original, calls = ControllerPair.step, []
+
+    def step(self, *args):
+        calls.append(1)
+        v, extra = original(self, *args)
+        return (np.array([np.nan, v[1]]) if len(calls) == 51 else v), extra
+
+    monkeypatch.setattr(ControllerPair, "step", step)
+    scenario = parse_scenario(EVERYTHING)
+    heli = VirtualHelicopter(scenario)
+    try:
+        board = LockstepBoard(heli, scenario.sample_time_s)
+        outcome = RealtimeRun(scenario).run(board, tmp_path)
+    finally:
+        heli.close()
+    assert outcome.stop_reason.startswith("non-finite voltages (nan, -4.5")
+    assert outcome.samples == 49 and outcome.exit_code == 1
+    assert np.isfinite(board.received).all() and board.received[-1] == (0.0, 0.0)
+
+
+def test_duration_beyond_memory_is_refused_before_the_board(files, capsys):
+    """``--duration 1e9`` (5e11 samples) would need terabytes: one line, exit 2, at once."""
+    out = files / "huge"
+    start = time.perf_counter()
+    code = main(
+        ["hil", str(files / "gentle.toml"), "--board", "virtual://127.0.0.1:1", "--out", str(out)]
+        + ["--duration", "1e9"]
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and err[0].startswith("error: --duration: 5e+11 samples")
+    assert "TiB of memory" in err[0] and not out.exists()
+    assert time.perf_counter() - start < 5.0
+
+
+def test_memory_per_sample_is_within_the_stated_bound():
+    """What ``hil`` checks ``--duration`` against: a run's arrays per sample, at their
+    peak while being built, stay within ``BYTES_PER_SAMPLE``."""
+    import tracemalloc
+
+    from heli2dof.boards.runner import BYTES_PER_SAMPLE
+    from heli2dof.boards.session import LoopTiming
+
+    data = {
+        **EVERYTHING,
+        "duration_s": 200.0,
+        "sensor": {"model": "encoder", "noise_pitch_deg": 0.1},
+    }
+    scenario = parse_scenario(data)
+    RealtimeRun(scenario)  # compile and load once, outside the measurement
+    tracemalloc.start()
+    try:
+        kept = [RealtimeRun(scenario), LoopTiming(scenario.sample_time_s, scenario.n_samples)]
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert kept and 60 * scenario.n_samples < peak <= BYTES_PER_SAMPLE * scenario.n_samples
 
 
 @pytest.mark.parametrize(

@@ -82,9 +82,10 @@ def test_plant_reproduces_the_simulator(heli_factory, v_yaw):
 
 
 def test_plant_rests_until_the_first_command(heli_factory):
-    heli = heli_factory(OPEN_LOOP)
+    heli = heli_factory(OPEN_LOOP, claim=False)
     status = _request(heli, 5.0, P.STATUS, 7, 0, 24.0, 24.0)
     assert (status.plant_time_s, status.pitch_counts, status.yaw_counts) == (0.0, 0, 0)
+    heli.test_token = _request(heli, 9.99, P.CLAIM).token
     first = _command(heli, 10.0, 1.0, 2.0)
     assert first.plant_time_s == 0.0  # plant time 0 is the first command's arrival
     later = _command(heli, 10.0 + 0.0123, 1.0, 2.0)
@@ -113,7 +114,7 @@ def test_watchdog_sets_zero_volts_from_its_expiry(heli_factory):
     # a new claim starts afresh: initial state, plant time 0, no trip
     heli.test_token = _request(heli, 0.4, P.CLAIM).token
     assert heli.state == tuple(np.radians([-10.0, 0.0, 0.0, 90.0]))
-    reply = _command(heli, 0.5, 1.0, 1.0)
+    reply = _command(heli, 0.45, 1.0, 1.0)
     assert reply.flags == P.OWNED and reply.plant_time_s == 0.0
 
 

@@ -157,7 +157,7 @@ class RealtimeRun:
         except Exception as exc:  # any controller failure stops the motors
             raise Interlock(f"controller raised {type(exc).__name__}: {exc}") from None
         if not np.isfinite(v).all():
-            raise Interlock(f"non-finite voltages {tuple(v)}")
+            raise Interlock(f"non-finite voltages ({v[0]:g}, {v[1]:g}) V")
         t = k * self.scenario.sample_time_s
         row = np.array(
             [t, pitch, yaw, dpitch, dyaw, refs[k, 0, 0], refs[k, 1, 0], *v, mass_hat, p[MASS]]

@@ -252,6 +252,7 @@ class VirtualHelicopter:
                 return self._reply(req, flags | P.REFUSED)
             self._reset()
             self._owner = (addr, secrets.randbits(64) | 1)
+            self._last_command = wall  # a claim without commands lapses like a silent run
             self.foreign = 0
             self._run_port = self._open_run_socket(addr)
             return self._reply(req, 0, token=self._owner[1])
