@@ -8,6 +8,10 @@ closed on every exit path.
 
 from __future__ import annotations
 
+import csv
+import json
+import os
+import signal
 import sys
 import types
 
@@ -17,6 +21,7 @@ import pytest
 from heli2dof.boards import board_from_url
 from heli2dof.boards.base import BoardError
 from heli2dof.boards.runner import RealtimeRun
+from heli2dof.boards.session import STOP_SIGNALS
 from heli2dof.cli import main
 from heli2dof.scenario import parse_scenario
 
@@ -37,8 +42,9 @@ class HILError(Exception):
         return f"stand-in error {self.code}"
 
 
-def make_hardware(calls, fail=None, counts=(100, -50), watchdog_ok=True):
-    """A stand-in module; ``fail`` maps a method name to the call number that raises."""
+def make_hardware(calls, fail=None, counts=(100, -50), watchdog_ok=True, hook=None):
+    """A stand-in module; ``fail`` maps a method name to the call number that raises,
+    ``hook`` a method name to ``(call number, function run inside that call)``."""
     seen: dict[str, int] = {}
 
     class HIL:
@@ -55,6 +61,8 @@ def make_hardware(calls, fail=None, counts=(100, -50), watchdog_ok=True):
                 seen[name] = seen.get(name, 0) + 1
                 if fail and fail.get(name) == seen[name]:
                     raise HILError(-42)
+                if hook and name in hook and hook[name][0] == seen[name]:
+                    hook[name][1]()
                 if name in ("task_read_encoder", "read_encoder"):
                     args[-1][:] = counts
                 if name == "watchdog_reload":
@@ -241,3 +249,40 @@ def test_missing_quanser_module_is_one_line_and_exit_2(monkeypatch, tmp_path, ca
     assert code == 2 and len(err) == 1
     assert err[0].startswith("error: ") and "Quanser SDK" in err[0] and "not on PyPI" in err[0]
     assert not out.exists()
+
+
+@pytest.mark.parametrize("sig", STOP_SIGNALS, ids=lambda s: signal.Signals(s).name)
+def test_a_stop_signal_mid_run_ends_at_zero_volts(hardware, tmp_path, sig):
+    """The signal lands inside the card's timed read (the 4th): the read completes, the
+    run stops, 0 V is written before the card is closed, and the log says so."""
+    calls = hardware(hook={"task_read_encoder": (4, lambda: os.kill(os.getpid(), sig))})
+    outcome = run(tmp_path=tmp_path)
+    assert outcome.exit_code == 128 + sig and outcome.samples == 3
+    assert outcome.stop_reason.startswith(f"{signal.Signals(sig).name} received")
+    assert_zero_then_close(calls)
+    assert outcome.zero_volts == "0 V sent"  # a card cannot confirm what it wrote
+    with open(tmp_path / "trajectory.csv", newline="") as fh:
+        last = list(csv.reader(fh))[-1]
+    assert last[7:9] == ["0.0", "0.0"] and last[-1].startswith("0 V sent: SIG")
+
+
+def test_an_unexpected_exception_ends_at_zero_volts_and_is_raised(hardware, tmp_path):
+    """Not a HIL error (a bug in a driver, say): 0 V and the card closed, then it goes on."""
+
+    def bug():
+        raise MemoryError("injected")
+
+    calls = hardware(hook={"task_read_encoder": (5, bug)})
+    with pytest.raises(MemoryError):
+        run(tmp_path=tmp_path)
+    assert_zero_then_close(calls)
+    timing = json.loads((tmp_path / "timing.json").read_text())
+    assert timing["stop_reason"].startswith("MemoryError: injected")
+    assert timing["board_watchdog_s"] == 0.1  # armed by hil with --timeout-ms
+
+
+def test_a_card_without_a_watchdog_reports_none(hardware, tmp_path, capsys):
+    hardware(fail={"watchdog_set_analog_expiration_state": 1})
+    outcome = run(tmp_path=tmp_path)
+    assert outcome.timing["board_watchdog_s"] is None
+    assert "no 0 V watchdog on this card" in capsys.readouterr().err

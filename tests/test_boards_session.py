@@ -104,8 +104,7 @@ def drive(session, n, between=None):
     with session:
         for k in range(n):
             session.read()
-            session.write(5.0, -2.0)
-            session.log(row(k))
+            session.write(5.0, -2.0, row(k))
             if between is not None:
                 between(k)
     return session.outcome
@@ -196,7 +195,7 @@ def test_a_board_that_cannot_take_zero_volts_is_said_so(tmp_path):
     session = BoardSession(board, tmp_path, 0.01, 9)
     with session:
         session.read()
-        session.write(5.0, -2.0)  # fails: an interlock
+        session.write(5.0, -2.0, row(0))  # fails: an interlock
     assert "the cable is cut" in session.outcome.stop_reason
     assert session.outcome.zero_volts.startswith("0 V NOT sent (recording://: the cable is cut")
     last = read_rows(tmp_path / "trajectory.csv")[-1]
@@ -242,13 +241,14 @@ def test_signal_stop_is_not_an_exception_a_controller_guard_catches():
 
 SCRIPT = """
 import sys
+import numpy as np
 from heli2dof.boards.session import BoardSession
 from heli2dof.boards.virtual_board import VirtualBoard
 session = BoardSession(VirtualBoard("127.0.0.1", int(sys.argv[1]), 2.0), sys.argv[2], 0.01, 100)
 session.start()
 for k in range(5):
     session.read()
-    session.write(12.0, -3.6)
+    session.write(12.0, -3.6, np.zeros(11))
 print("left at 12 V", flush=True)
 if sys.argv[3] == "raise":
     raise RuntimeError("a bug after the loop")

@@ -224,3 +224,126 @@ def test_bad_options_are_one_line_exit_2(capsys, args, says):
     code = main(["virtual-heli", "--port", "0", *args])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and says in err[0]
+
+
+RUN, OTHER = ("127.0.0.1", 40001), ("127.0.0.1", 40002)
+
+
+def _owned_heli(heli_factory, **kw):
+    """A helicopter claimed from ``RUN`` at wall 0, commanded 3 V / 1 V at wall 0."""
+    heli = heli_factory(OPEN_LOOP, claim=False, **kw)
+    heli.test_token = _request(heli, 0.0, P.CLAIM, addr=RUN).token
+    _request(heli, 0.0, P.COMMAND, 1, heli.test_token, 3.0, 1.0, addr=RUN)
+    return heli
+
+
+@pytest.mark.parametrize(
+    ("who", "token"),
+    [(OTHER, "owner's"), (OTHER, 0), (RUN, 0), (RUN, "wrong"), (OTHER, "wrong")],
+)
+def test_commands_not_of_the_run_are_ignored_and_counted(heli_factory, who, token):
+    """Another sender (even with the run's token), or the run's address without it."""
+    heli = _owned_heli(heli_factory)
+    token = {"owner's": heli.test_token, "wrong": heli.test_token ^ 1}.get(token, token)
+    for i in range(3):
+        assert _request(heli, 0.001 * i, P.COMMAND, 9, token, -24.0, 24.0, addr=who) is None
+    assert heli.applied_voltages == (3.0, 1.0) and heli.foreign == 3
+    status = _request(heli, 0.003, P.STATUS, 10, addr=OTHER)
+    assert (status.foreign, status.v_pitch_last, status.token) == (3, 3.0, 0)  # no token leak
+    assert status.flags == P.OWNED
+
+
+def test_claims_while_owned_are_refused_and_a_repeated_claim_is_answered_the_same(heli_factory):
+    heli = _owned_heli(heli_factory)
+    refused = _request(heli, 0.01, P.CLAIM, addr=OTHER)
+    assert refused.flags & P.REFUSED and refused.token == 0 and heli.foreign == 1
+    again = _request(heli, 0.02, P.CLAIM, addr=RUN)  # the run's claim reply was lost
+    assert not again.flags & P.REFUSED and again.token == heli.test_token
+    assert heli.applied_voltages == (3.0, 1.0)  # and it did not start the rig afresh
+
+
+def test_release_needs_the_token_then_frees_the_rig_at_zero_volts(heli_factory):
+    heli = _owned_heli(heli_factory)
+    assert _request(heli, 0.01, P.RELEASE, 2, 0, addr=RUN) is None  # no token
+    assert _request(heli, 0.01, P.RELEASE, 2, heli.test_token, addr=OTHER) is None
+    assert heli.owned and heli.foreign == 2
+    released = _request(heli, 0.02, P.RELEASE, 3, heli.test_token, addr=RUN)
+    assert released.flags == 0 and heli.applied_voltages == (0.0, 0.0)
+    assert (released.v_pitch_last, released.v_yaw_last) == (3.0, 1.0)  # what it received
+    # the old owner can command nothing now; the next run claims a fresh rig
+    assert _request(heli, 0.03, P.COMMAND, 4, heli.test_token, 9.0, 9.0, addr=RUN) is None
+    claim = _request(heli, 0.04, P.CLAIM, addr=OTHER)
+    assert claim.token not in (0, heli.test_token) and claim.flags == P.OWNED
+    assert claim.foreign == 0 and claim.plant_time_s == 0.0
+    assert heli.state == tuple(np.radians([-10.0, 0.0, 0.0, 90.0]))
+
+
+def test_a_claim_without_commands_lapses_with_the_watchdog(heli_factory):
+    heli = heli_factory(OPEN_LOOP, claim=False, watchdog_s=0.1)
+    _request(heli, 0.0, P.CLAIM, addr=OTHER)
+    assert _request(heli, 0.05, P.CLAIM, addr=RUN).flags & P.REFUSED
+    granted = _request(heli, 0.1, P.CLAIM, addr=RUN)
+    assert not granted.flags & P.REFUSED and granted.token != 0
+
+
+def test_the_public_port_obeys_no_command_and_counts_junk():
+    """Over the sockets: commands to the public port (even with the token), junk and an
+    old protocol version are counted, not obeyed; the run's own port obeys the run."""
+    with VirtualHeliProcess(["--watchdog-ms", "5000"]) as heli:
+        run = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        run.connect((heli.host, heli.port))
+        token = _claim(run, heli.host)
+        assert _exchange(run, P.COMMAND, 1, 2.0, 1.0, token=token).v_pitch_last == 2.0
+        other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        other.connect((heli.host, heli.port))
+        other.send(P.pack_request(P.COMMAND, 5, token, -24.0, 24.0))
+        other.send(b"junk")
+        other.send(P.pack_request(P.COMMAND, 6, token, -24.0, 24.0)[:32])  # a version 1 size
+        deadline = time.monotonic() + 5.0
+        while (status := _exchange(other, P.STATUS, 7)).foreign < 3:
+            assert time.monotonic() < deadline
+        assert status.foreign == 3 and status.v_pitch_last == 2.0
+        assert _exchange(run, P.RELEASE, 8, token=token).flags == 0
+        run.close()
+        other.close()
+
+
+@pytest.mark.parametrize(
+    ("host", "says"),
+    [
+        ("192.0.2.1", "--host 192.0.2.1: not an address of this machine"),  # TEST-NET-1
+        ("no-such-host.invalid", "--host no-such-host.invalid: unknown host"),
+    ],
+)
+def test_a_host_that_cannot_be_bound_is_named(capsys, host, says):
+    from heli2dof.cli import main
+
+    code = main(["virtual-heli", "--host", host, "--port", "0"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and says in err[0] and "--port" not in err[0]
+
+
+def test_a_port_in_use_is_named(capsys):
+    from heli2dof.cli import main
+
+    taken = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    taken.bind(("127.0.0.1", 0))
+    port = taken.getsockname()[1]
+    try:
+        code = main(["virtual-heli", "--port", str(port)])
+    finally:
+        taken.close()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and f"--port {port}: already in use on 127.0.0.1" in err[0]
+
+
+def test_listening_beyond_loopback_warns():
+    heli = VirtualHeliProcess(["--host", "0.0.0.0"])
+    heli.stop()
+    assert heli.stderr_text.startswith("warning: --host 0.0.0.0 listens beyond this machine")
+
+
+def test_loopback_does_not_warn():
+    heli = VirtualHeliProcess([])
+    heli.stop()
+    assert heli.stderr_text == ""

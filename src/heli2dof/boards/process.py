@@ -34,11 +34,12 @@ class VirtualHeliProcess:
             stderr=subprocess.PIPE,
             text=True,
         )
+        self.stderr_text = ""
         line = self.proc.stdout.readline().strip()  # the ready line, or "" if it exited
         match = _READY.search(line)
         if match is None:
             self.stop()
-            raise RuntimeError(f"virtual-heli did not start: {line or self.proc.stderr.read()}")
+            raise RuntimeError(f"virtual-heli did not start: {line or self.stderr_text}")
         self.url, self.host, self.port = match.group(1), match.group(2), int(match.group(3))
 
     def status(self, timeout_s: float = 0.5) -> P.Reply:
@@ -56,13 +57,15 @@ class VirtualHeliProcess:
         self.proc.wait()
 
     def stop(self) -> None:
-        """SIGTERM and wait."""
+        """SIGTERM and wait; what it wrote on stderr is then in :attr:`stderr_text`."""
         if self.proc.poll() is None:
             self.proc.terminate()
             try:
                 self.proc.wait(5.0)
             except subprocess.TimeoutExpired:
                 self.kill()
+        if not self.proc.stderr.closed:
+            self.stderr_text = self.proc.stderr.read()
         for stream in (self.proc.stdout, self.proc.stderr):
             stream.close()
 

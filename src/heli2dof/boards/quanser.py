@@ -123,6 +123,7 @@ class QuanserBoard:
         self._card: Any = None
         self._task: Any = None
         self._watchdog = False
+        self.armed_watchdog_s: float | None = None
         self._ao = np.array(ANALOG_CHANNELS, dtype=np.uint32)
         self._enc = np.array(ENCODER_CHANNELS, dtype=np.uint32)
         self._counts = np.zeros(2, dtype=np.int32)
@@ -163,6 +164,7 @@ class QuanserBoard:
             )
             return
         self._watchdog = True
+        self.armed_watchdog_s = self.watchdog_s
 
     def _scaled(self) -> tuple[int, int]:
         return int(self.signs[0] * self._counts[0]), int(self.signs[1] * self._counts[1])

@@ -197,8 +197,7 @@ class RealtimeRun:
             for k in range(n):
                 counts = session.read()
                 x, v, row = self._sample(k, counts)
-                session.write(v[0], v[1])
-                session.log(row)
+                session.write(v[0], v[1], row)
                 now = time.perf_counter()
                 if status is not None and now - last_status >= STATUS_S:
                     status = _status_line(status, k * ts, x, v, session)

@@ -11,8 +11,7 @@ the timing::
         for k in range(n):
             counts = session.read()         # timed read: blocks until sample k
             v, row = control(k, counts)     # the caller's computation
-            session.write(*v)               # the voltages of sample k
-            session.log(row)                # its row of trajectory.csv
+            session.write(*v, row)          # sample k's voltages, then its log row
     session.outcome                         # RunOutcome: samples, stop reason, exit code
 
 Without a ``with`` block (an environment's ``reset``/``step``/``close``), call
@@ -276,7 +275,7 @@ class BoardSession:
         self.outcome: RunOutcome | None = None
         self._state = _NEW
         self._log: TrajectoryLog | None = None
-        self._start = self._end = math.nan
+        self._start = math.nan
         self._busy_depth = 0
         self._signal: int | None = None
         self._previous: dict[int, Any] = {}
@@ -377,8 +376,19 @@ class BoardSession:
             self._check()
         return counts
 
-    def write(self, v_pitch: float, v_yaw: float) -> None:
-        """Command the sample's voltages (V) and record its timing.
+    def write(self, v_pitch: float, v_yaw: float, row: np.ndarray) -> None:
+        """Command the sample's voltages (V), then log its row and timing.
+
+        The write and the row are one step for the signals: a row is logged exactly
+        when its voltages went out.
+
+        Parameters
+        ----------
+        v_pitch, v_yaw : float
+            The voltages (V).
+        row : ndarray, shape (11,)
+            The sample's row of ``trajectory.csv``
+            (:data:`~heli2dof.engine.result.CSV_COLUMNS` order).
 
         Raises
         ------
@@ -390,13 +400,9 @@ class BoardSession:
                 self.board.write_voltages(v_pitch, v_yaw)
             except BoardError as exc:
                 raise Interlock(str(exc)) from None
-            self._end = time.perf_counter()
-            self.timing.record(self._start, self._end)
-
-    def log(self, row: np.ndarray) -> None:
-        """Append the sample's row (:data:`~heli2dof.engine.result.CSV_COLUMNS` order)."""
-        with self._busy():
-            self._log.append(row, self._end)
+            end = time.perf_counter()
+            self.timing.record(self._start, end)
+            self._log.append(row, end)
 
     @property
     def foreign_datagrams(self) -> int | None:
@@ -433,7 +439,7 @@ class BoardSession:
                 zero_volts_sent=sent,
                 zero_volts_confirmed=confirmed,
                 foreign_datagrams=self.foreign_datagrams,
-                board_watchdog_s=getattr(self.board, "watchdog_s", None),
+                board_watchdog_s=getattr(self.board, "armed_watchdog_s", None),
             )
             self.outcome = RunOutcome(timing.n, reason, exit_code, summary, zero)
             try:

@@ -57,7 +57,7 @@ class VirtualBoard:
         return None if self.last_reply is None else self.last_reply.foreign
 
     @property
-    def watchdog_s(self) -> float | None:
+    def armed_watchdog_s(self) -> float | None:
         """The helicopter's watchdog time (s), as its last reply gives it."""
         return None if self.last_reply is None else self.last_reply.watchdog_s
 
