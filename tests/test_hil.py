@@ -436,9 +436,10 @@ def test_a_rig_in_use_refuses_a_second_run(files):
     goes on undisturbed."""
     first_out, second_out = files / "first", files / "second"
     with VirtualHeliProcess(["--scenario", str(files / "gentle.toml"), *PATIENT_HELI]) as heli:
-        first = start_hil(files / "gentle.toml", heli.url, first_out, "--duration", "3", *PATIENT)
+        first = start_hil(files / "gentle.toml", heli.url, first_out, "--duration", "60", *PATIENT)
         _wait_for_rows(first_out / "trajectory.csv", 20)
-        second = run_hil(files / "gentle.toml", heli.url, second_out, *PATIENT)
+        second = run_hil(files / "gentle.toml", heli.url, second_out, "--duration", "1", *PATIENT)
+        assert first.poll() is None  # still running: the second met a rig in use
         first.send_signal(signal.SIGTERM)
         first.communicate(timeout=30)
     lines = second.stderr.strip().splitlines()
