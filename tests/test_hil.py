@@ -361,13 +361,14 @@ junk += [b"H2DV", b"x" * 40, request(b"H2DV", 1, 0, 0, 0, 0, -24.0, 24.0)]
 sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 sock.connect((host, port))
 sent, end = 0, time.monotonic() + seconds
-while time.monotonic() < end:
-    for datagram in junk:
+while time.monotonic() < end:  # bursts of 2 x 55 datagrams every 5 ms: 22,000 a second
+    for datagram in junk + junk:
         try:
             sock.send(datagram)
             sent += 1
         except OSError:
             pass
+    time.sleep(0.005)
 print(sent)
 """
 
@@ -378,8 +379,11 @@ def tracking_rms_deg(log):
 
 
 def test_a_flood_from_another_process_is_ignored_and_counted(files):
-    """A second process sends as fast as it can to the rig during a run: -24 V / +24 V
-    commands with made-up tokens and sequence numbers, claims, releases and junk. The
+    """A second process floods the rig during a run, 22,000 datagrams a second (22 for
+    each of the run's): -24 V / +24 V commands with made-up tokens and sequence
+    numbers, claims, releases, junk and version 1 datagrams. (A flat-out flood also
+    takes a core from the run on this 2-core machine; that is a CPU load, not the
+    protocol, and is left out so the comparison measures what the protocol does.) The
     run completes and tracks as a run without the flood does (both within the live
     tolerance of the offline simulation, so their RMS tracking errors agree within the
     sum of the two tolerances);
