@@ -28,6 +28,7 @@ from heli2dof.boards.session import (
     BoardSession,
     Interlock,
     SignalStop,
+    read_board_log,
 )
 from heli2dof.engine.result import CSV_COLUMNS
 
@@ -117,6 +118,13 @@ def test_a_completed_run(tmp_path):
     timing = assert_safe_stop(board, tmp_path, "completed", 5)
     assert timing["stop_reason"] is None and timing["board"] == "recording://"
     assert board.calls[0] == ("open", 0.01)
+
+
+def test_read_board_log_gives_the_samples_and_the_stop_apart(tmp_path):
+    drive(BoardSession(RecordingBoard(), tmp_path, 0.01, 4), 4)
+    rows, stop = read_board_log(tmp_path / "trajectory.csv")
+    np.testing.assert_array_equal(rows, [row(k) for k in range(4)])
+    assert stop == "0 V sent: completed"
 
 
 def test_an_interlock_of_the_caller(tmp_path):

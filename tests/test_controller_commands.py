@@ -17,6 +17,7 @@ import pytest
 
 from heli2dof import parse_scenario, simulate
 from heli2dof.boards.process import VirtualHeliProcess
+from heli2dof.boards.session import read_board_log
 from heli2dof.cli import main
 
 USER = Path(__file__).parent / "user"
@@ -140,9 +141,9 @@ def test_hil_runs_the_class_against_virtual_heli(folder) -> None:
     assert (status.v_pitch_last, status.v_yaw_last) == (0.0, 0.0)
     timing = json.loads((out / "timing.json").read_text())
     assert timing["samples"] == 100 and timing["compute_p50_s"] > 0
-    log = np.loadtxt(  # the sample rows; the last row is the stop's 0 V (docs/realtime.md)
-        out / "trajectory.csv", delimiter=",", skiprows=1, usecols=(1, 5), max_rows=100
-    )
+    rows, stop = read_board_log(out / "trajectory.csv")  # the samples, then the stop's 0 V
+    assert stop == "0 V sent and confirmed: completed"
+    log = rows[:, [1, 5]]
     assert np.degrees(np.abs(log[50:, 0] - log[50:, 1])).max() < 2.0  # it tracks
 
 

@@ -21,7 +21,7 @@ from heli2dof.identify import Settings, check_log, identify, log_of, read_log
 from heli2dof.identify.excite import Excitation, excitation_toml
 from heli2dof.identify.fit import FREEABLE, Problem, evaluate, interval_quantiles
 from heli2dof.identify.kernel import predict
-from heli2dof.identify.logs import parse_column_map, write_measured_csv
+from heli2dof.identify.logs import LogError, parse_column_map, write_measured_csv
 from heli2dof.params import PlantParams
 from heli2dof.scenario import load_scenario, parse_scenario
 
@@ -388,3 +388,23 @@ def test_bad_column_maps_are_refused() -> None:
 def test_freeable_keys_are_plant_fields_but_the_amplifier_limits() -> None:
     assert "v_pitch_max_V" not in FREEABLE and "mass_kg" in FREEABLE
     assert len(FREEABLE) == 11
+
+
+def test_the_stop_row_of_a_hil_log_is_not_a_sample(tmp_path) -> None:
+    """A ``hil`` log ends with the stop's 0 V (non-empty ``event``, empty angles): it is
+    skipped, and a bad value is still named by its line in the file."""
+    from heli2dof.boards.session import LOG_COLUMNS
+
+    head = ",".join(LOG_COLUMNS)
+    sample = "{t},0.1,0.2,0.0,0.0,0.0,0.0,1.5,-0.5,,1.3872,"
+    stop = "0.031,,,,,,,0.0,0.0,,,0 V sent and confirmed: SIGHUP received at t = 0.030 s"
+    path = tmp_path / "trajectory.csv"
+    path.write_text("\n".join([head] + [sample.format(t=0.01 * k) for k in range(3)] + [stop]))
+    lg = read_log(path)
+    np.testing.assert_array_equal(lg.t, [0.0, 0.01, 0.02])
+    np.testing.assert_array_equal(lg.voltages, [[1.5, -0.5]] * 3)
+    rows = path.read_text().splitlines()
+    rows[3] = rows[3].replace("0.1,0.2", "x,0.2")
+    path.write_text("\n".join(rows))
+    with pytest.raises(LogError, match="line 4 column pitch_rad: 'x' is not a number"):
+        read_log(path)

@@ -33,6 +33,8 @@ import numpy as np
 
 from heli2dof import PlantParams, parse_scenario, simulate
 from heli2dof.boards.process import VirtualHeliProcess
+from heli2dof.boards.session import read_board_log
+from heli2dof.engine.result import CSV_COLUMNS
 from heli2dof.identify import read_log
 from heli2dof.scenario import read_toml
 
@@ -67,10 +69,9 @@ def rms_errors(angles: np.ndarray, refs: np.ndarray) -> dict[str, float]:
 
 def logged_errors(folder: Path) -> dict[str, float]:
     """RMS tracking errors of a ``hil`` log (measured angles against the references)."""
-    header = (folder / "trajectory.csv").read_text().splitlines()[0].split(",")
-    data = np.loadtxt(folder / "trajectory.csv", delimiter=",", skiprows=1,
-                      usecols=[header.index(c) for c in ("pitch_rad", "yaw_rad", "pitch_ref_rad",
-                                                         "yaw_ref_rad")])  # fmt: skip
+    rows, _ = read_board_log(folder / "trajectory.csv")  # the samples, not the stop's 0 V
+    data = rows[:, [CSV_COLUMNS.index(c) for c in ("pitch_rad", "yaw_rad", "pitch_ref_rad",
+                                                    "yaw_ref_rad")]]  # fmt: skip
     return rms_errors(data[:, :2], data[:, 2:])
 
 

@@ -49,7 +49,8 @@ The last row. ``trajectory.csv`` has the simulator's columns
 row. The last row is the stop: ``t_s`` is when 0 V was sent (s after sample 0's
 start), the voltages are the 0 V sent (empty if it could not be sent), the other
 values are empty, and ``event`` reads e.g. ``0 V sent and confirmed: SIGTERM
-received at t = 0.400 s (sample 200)``.
+received at t = 0.400 s (sample 200)``. :func:`read_board_log` reads the sample
+rows and the stop apart.
 """
 
 from __future__ import annotations
@@ -77,8 +78,12 @@ from heli2dof.engine.result import CSV_COLUMNS, format_row
 FLUSH_S = 0.1
 """The log reaches the disk at least this often (s)."""
 
-LOG_COLUMNS = (*CSV_COLUMNS, "event")
-"""Columns of a board run's ``trajectory.csv``: the simulator's, then the stop's note."""
+EVENT = "event"
+"""The column of a board run's log that is empty on sample rows and holds the stop's
+note on the last row (what became of the 0 V, and why the run ended)."""
+
+LOG_COLUMNS = (*CSV_COLUMNS, EVENT)
+"""Columns of a board run's ``trajectory.csv``: the simulator's, then :data:`EVENT`."""
 
 EXIT_INTERLOCK = 1
 """Exit code of a run stopped by an interlock or an exception."""
@@ -223,6 +228,27 @@ class TrajectoryLog:
             self.flush()
         finally:
             self._fh.close()
+
+
+def read_board_log(path: str | Path) -> tuple[np.ndarray, str | None]:
+    """Read a board run's ``trajectory.csv``: its sample rows and its stop.
+
+    Returns
+    -------
+    rows : ndarray, shape (n, 11)
+        The sample rows, :data:`~heli2dof.engine.result.CSV_COLUMNS` order (empty
+        fields as NaN), without the stop row.
+    stop : str or None
+        The stop row's ``event`` (what became of the 0 V, and why the run ended);
+        ``None`` if the log has no stop row (the process was killed).
+    """
+    with open(path, newline="", encoding="utf-8") as fh:
+        lines = list(csv.reader(fh))
+    body, stop = lines[1:], None
+    if body and body[-1][-1]:
+        stop = body.pop()[-1]
+    rows = np.array([[float(v) if v else math.nan for v in r[:-1]] for r in body])
+    return rows.reshape(-1, len(CSV_COLUMNS)), stop
 
 
 def write_json(path: Path, data: dict[str, Any]) -> None:

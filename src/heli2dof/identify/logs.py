@@ -4,7 +4,9 @@ would record them.
 A log has the columns of ``trajectory.csv`` (:data:`heli2dof.engine.result.CSV_COLUMNS`,
 from ``heli2dof run`` or ``heli2dof hil``). Identification uses four of them and the
 time: ``t_s``, ``pitch_rad``, ``yaw_rad`` and the held voltages ``v_pitch_V``,
-``v_yaw_V`` (the voltage of row ``k`` acts from ``t_k`` to ``t_k+1``). The logged rates
+``v_yaw_V`` (the voltage of row ``k`` acts from ``t_k`` to ``t_k+1``); the last row of a
+``hil`` log, the stop's 0 V (a non-empty ``event``), is not a sample and is skipped. The
+logged rates
 are not used: on the rig they are filtered derivatives of the encoder angles
 (delayed by the filter), so the fit treats the rates as unknown states instead.
 
@@ -23,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from heli2dof.boards.session import EVENT
 from heli2dof.engine.result import SimulationResult, write_trajectory_csv
 from heli2dof.sensors import measure, sensor_arrays
 
@@ -190,12 +193,18 @@ def read_log(path: str | Path, columns: ColumnMap | None = None) -> Log:
     if missing:
         raise LogError(f"{path}: missing column {', '.join(missing)} (see --columns)")
     index = [header.index(columns.names[k]) for k in REQUIRED]
-    data = np.empty((len(rows) - 1, len(REQUIRED)))
-    for r, row in enumerate(rows[1:]):
+    event = header.index(EVENT) if EVENT in header else None
+    samples = [
+        (r, row)
+        for r, row in enumerate(rows[1:])
+        if event is None or event >= len(row) or not row[event].strip()
+    ]
+    data = np.empty((len(samples), len(REQUIRED)))
+    for j, (r, row) in enumerate(samples):
         for c, i in enumerate(index):
             field = row[i].strip() if i < len(row) else ""
             try:
-                data[r, c] = float(field) if field else math.nan
+                data[j, c] = float(field) if field else math.nan
             except ValueError:
                 raise LogError(
                     f"{path}: line {r + 2} column {header[i]}: {field!r} is not a number"
