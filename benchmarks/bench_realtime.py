@@ -111,7 +111,7 @@ def run_floor(hz: int, seconds: float, priority: int) -> dict:
     machine gets at this moment, measured with the runner's definitions.
     """
     from heli2dof.boards.base import Pacer, set_realtime_priority
-    from heli2dof.boards.runner import LoopTiming
+    from heli2dof.boards.session import LoopTiming
 
     echo = subprocess.Popen(
         [sys.executable, "-c", ECHO, str(priority)], stdout=subprocess.PIPE, text=True

@@ -8,7 +8,7 @@ Timing. ``step(a_k)`` writes ``V_k`` at once, then blocks in the board's timed r
 for the virtual board, the card's hardware clock for Quanser's), so the agent's
 own time between two steps is the runner's compute time. A late step is not made
 to skip samples. ``info["timing"]`` at the end of an episode is the runner's
-timing summary (:class:`~heli2dof.boards.runner.LoopTiming`).
+timing summary (:class:`~heli2dof.boards.session.LoopTiming`).
 
 Measurement. The encoder counts become angles with the scenario's counts per
 revolution and origin (its initial angles), the rates come from the runner's
@@ -52,7 +52,7 @@ import numpy as np
 
 from heli2dof.boards import BoardURLError, board_from_url
 from heli2dof.boards.base import Board, BoardError
-from heli2dof.boards.runner import LoopTiming, _zero_and_close
+from heli2dof.boards.session import LoopTiming, _zero_and_close
 from heli2dof.gym.episode import OptionError
 from heli2dof.scenario import Scenario
 from heli2dof.sensors import (
