@@ -426,8 +426,9 @@ def test_a_flood_from_another_process_is_ignored_and_counted(files):
     for name in runs:
         log, last = read_log(files / name / "trajectory.csv")
         assert len(log) == 1000 and last[1:3] == (0.0, 0.0)
-        lateness = json.loads((files / name / "timing.json").read_text())["jitter_max_s"]
-        tolerance[name] = live_tolerance_deg(lateness)
+        timing = json.loads((files / name / "timing.json").read_text())
+        # late is late on either side: the runner's starts, or the helicopter's reading
+        tolerance[name] = live_tolerance_deg(max(timing["jitter_max_s"], timing["plant_lag_max_s"]))
         error_deg = np.degrees(np.abs(log[:, 1:3] - truth))
         assert error_deg.max() <= tolerance[name], (name, error_deg.max(axis=0))
         rms[name] = tracking_rms_deg(log)

@@ -466,6 +466,7 @@ class BoardSession:
                 zero_volts_confirmed=confirmed,
                 foreign_datagrams=self.foreign_datagrams,
                 board_watchdog_s=getattr(self.board, "armed_watchdog_s", None),
+                plant_lag_max_s=getattr(self.board, "plant_lag_max_s", None),
             )
             self.outcome = RunOutcome(timing.n, reason, exit_code, summary, zero)
             try:

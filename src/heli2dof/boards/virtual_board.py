@@ -48,6 +48,7 @@ class VirtualBoard:
         self._held = (0.0, 0.0)
         self._pacer: Pacer | None = None
         self._token = 0
+        self.plant_lag_max_s = 0.0
         self.zero_confirmed = False
         self.last_reply: P.Reply | None = None
 
@@ -141,9 +142,17 @@ class VirtualBoard:
         return reply.pitch_counts, reply.yaw_counts
 
     def read_next_sample(self) -> tuple[int, int]:
-        """Wait for the next sample instant (wall clock), then read the encoders."""
+        """Wait for the next sample instant (wall clock), then read the encoders.
+
+        Also keeps :attr:`plant_lag_max_s`, the most the plant's time in a reply ran
+        ahead of the sample's own time ``k Ts``: how late the helicopter saw a
+        sample, whoever was late (the runner, the link or the helicopter itself).
+        """
         self._pacer.wait()
-        return self.read_encoders()
+        counts = self.read_encoders()
+        lag = self.last_reply.plant_time_s - self._pacer.k * self._pacer.period_s
+        self.plant_lag_max_s = max(self.plant_lag_max_s, lag)
+        return counts
 
     def write_voltages(self, v_pitch: float, v_yaw: float) -> None:
         """Send a command; it is held until the next one."""
