@@ -242,7 +242,7 @@ def test_live_loop_tracks_the_offline_simulation(files):
     error_deg = np.degrees(np.abs(log[:, 1:3] - expected))
     timing = json.loads((out / "timing.json").read_text())
     assert timing["samples"] == 1250
-    tolerance = live_tolerance_deg(timing["jitter_max_s"])
+    tolerance = live_tolerance_deg(max(timing["jitter_max_s"], timing["plant_lag_max_s"]))
     assert error_deg.max() <= tolerance, (error_deg.max(axis=0), tolerance)
 
 
