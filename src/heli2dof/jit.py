@@ -31,6 +31,7 @@ import hashlib
 import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 from numba import njit
 from numba.core import config
@@ -79,18 +80,29 @@ def _package_cache() -> Iterator[None]:
         config.CACHE_DIR = previous
 
 
-def _decorator(**extra: bool) -> Callable:
-    jit = njit(**_OPTIONS, **extra)
-
-    def decorate(fn: Callable) -> Callable:
+def _decorator(**extra: Any) -> Callable:
+    def decorate(fn: Callable | None = None, /, **options: Any) -> Callable:
+        if fn is None:  # used with options: @compiled(inline="always")
+            return _decorator(**extra, **options)
+        options = {**_OPTIONS, **extra}
+        signature = options.pop("signature", None)
         with _package_cache():
-            return jit(fn)
+            return (njit(signature, **options) if signature else njit(**options))(fn)
 
     return decorate
 
 
 compiled = _decorator()
-"""``njit(cache=True, error_model="numpy")`` with the package's cache folder."""
+"""``njit(cache=True, error_model="numpy")`` with the package's cache folder.
+
+Used bare (``@compiled``) or with further numba options for the hot loop:
+``@compiled(inline="always")`` for a small helper that the loop must not call
+through a function boundary (arrays crossing one are reference-counted), and
+``@compiled(_nrt=False)`` for an entry point that allocates nothing, which then
+carries no reference counting at all. ``@compiled(signature=sig)`` compiles (or loads
+from the cache) for that one numba signature at once, as a compiled controller's
+functions must be to be passed into the loop as first-class functions.
+"""
 
 compiled_parallel = _decorator(parallel=True)
 """:data:`compiled` plus ``parallel=True`` (for ``prange`` loops)."""
