@@ -53,7 +53,7 @@ LONG_RUN_SAMPLES = 10**5
 def _cmd_run(args: argparse.Namespace) -> int:
     from heli2dof.engine import simulate
     from heli2dof.jit import say_if_compiling
-    from heli2dof.outputs import staged_output
+    from heli2dof.outputs import json_document, non_finite_keys, staged_output
     from heli2dof.plotting import plot_trajectory
     from heli2dof.scenario import load_scenario
 
@@ -68,10 +68,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if long:
             say("run: writing trajectory.csv, metrics.json and trajectory.png...")
         result.to_csv(stage / "trajectory.csv")
-        (stage / "metrics.json").write_text(json.dumps(result.metrics, indent=2) + "\n")
+        (stage / "metrics.json").write_text(json_document(result.metrics))
         plot_trajectory(result, stage / "trajectory.png")
     m = result.metrics
     status = f"diverged at {m['diverged_at_s']:.3f} s" if m["diverged"] else "ok"
+    non_finite = non_finite_keys(m)
+    if non_finite:
+        status += f" but {', '.join(non_finite)} not finite (null in metrics.json)"
     print(
         f"{scenario.name}: {status}; RMS error pitch {m['pitch']['rms_error_deg']:.3f} deg, "
         f"yaw {m['yaw']['rms_error_deg']:.3f} deg -> {args.out}"
@@ -106,6 +109,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Simulate and run LQR+I, integral backstepping and adaptive integral "
         "backstepping on the Quanser 2-DOF Helicopter.",
     )
+    from heli2dof import __version__
+
+    parser.add_argument("--version", action="version", version=f"heli2dof {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from heli2dof.scenario import Scenario, ScenarioError, parse_scenario, read_toml
+from heli2dof.scenario import Scenario, ScenarioError, did_you_mean, parse_scenario, read_toml
 
 EXAMPLE = """\
 base = "NAME-or-path.toml"   # a shipped scenario name or a path (relative to this file)
@@ -196,20 +196,34 @@ def number_pair(value: Any, key: str, what: str) -> tuple[float, float]:
 
 
 def flatten_keys(
-    table: Mapping[str, Any], prefix: str = "", is_leaf=lambda v: not isinstance(v, dict)
+    table: Mapping[str, Any],
+    prefix: str = "",
+    is_leaf=lambda v: not isinstance(v, dict),
+    section: str = "",
 ) -> dict[str, Any]:
     """Join nested tables into dotted keys: ``{plant: {mass_kg: v}}`` -> ``{"plant.mass_kg": v}``.
 
     Quoted (``"plant.mass_kg" = ...``) and bare (``plant.mass_kg = ...``) TOML keys give
     the same result; ``is_leaf`` says which values stop the descent.
+
+    Raises
+    ------
+    ScenarioError
+        When two spellings give the same key (``"plant.mass_kg"`` and a
+        ``[grid.plant]`` table's ``mass_kg``); ``section`` (e.g. ``"grid"``) prefixes
+        the key named in the message.
     """
     out: dict[str, Any] = {}
     for key, value in table.items():
         name = f"{prefix}{key}"
-        if is_leaf(value):
-            out[name] = value
-        else:
-            out.update(flatten_keys(value, name + ".", is_leaf))
+        inner = (
+            {name: value} if is_leaf(value) else flatten_keys(value, name + ".", is_leaf, section)
+        )
+        for k, v in inner.items():
+            if k in out:
+                where = f"{section}.{k}" if section else k
+                raise ScenarioError(f"{where} is given twice, under two spellings; give it once")
+            out[k] = v
     return out
 
 
@@ -338,7 +352,7 @@ def _parse_grid(table: Any) -> tuple[tuple[str, tuple[Any, ...]], ...]:
     if not isinstance(table, dict):
         raise ScenarioError(f"grid must be a table (got {_fmt(table)})")
     grid = []
-    for key, values in flatten_keys(table).items():
+    for key, values in flatten_keys(table, section="grid").items():
         if not isinstance(values, list) or not values:
             raise ScenarioError(f"grid.{key} must be a non-empty list (got {_fmt(values)})")
         grid.append((key, tuple(values)))
@@ -370,6 +384,7 @@ def parse_random(
         is_leaf=lambda v: (
             not isinstance(v, dict) or not any(isinstance(x, dict) for x in v.values())
         ),
+        section="random",
     )
     out = []
     for key, entry in entries.items():
@@ -420,7 +435,7 @@ def parse_random(
 
 def resolve_base(value: Any, folder: Path) -> Path:
     """A sweep's ``base``: a path relative to the sweep file's folder, or a shipped name."""
-    from heli2dof.experiments import resolve_scenario_path
+    from heli2dof.experiments import resolve_scenario_path, shipped_scenarios
 
     if not isinstance(value, str):
         raise ScenarioError(f"base must be a scenario name or path (got {_fmt(value)})")
@@ -431,7 +446,7 @@ def resolve_base(value: Any, folder: Path) -> Path:
     if not shipped.exists():
         raise ScenarioError(
             f"base = {value!r}: no such file beside the sweep file, and no shipped scenario "
-            "of that name (see heli2dof scenarios)"
+            f"of that name{did_you_mean(value, shipped_scenarios())} (see heli2dof scenarios)"
         )
     return shipped
 
