@@ -498,7 +498,8 @@ def test_non_finite_voltages_never_reach_the_board(tmp_path, monkeypatch):
 
 
 def test_duration_beyond_memory_is_refused_before_the_board(files, capsys):
-    """``--duration 1e9`` (5e11 samples) would need terabytes: one line, exit 2, at once."""
+    """``--duration 1e9`` (5e11 samples) would need terabytes: one line naming
+    ``--duration``, exit 2, at once (the scenario's own sample limit, or the memory check)."""
     out = files / "huge"
     start = time.perf_counter()
     code = main(
@@ -506,8 +507,8 @@ def test_duration_beyond_memory_is_refused_before_the_board(files, capsys):
         + ["--duration", "1e9"]
     )
     err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and len(err) == 1 and err[0].startswith("error: --duration: 5e+11 samples")
-    assert "TiB of memory" in err[0] and not out.exists()
+    assert code == 2 and len(err) == 1 and err[0].startswith("error: --duration 1e+09: ")
+    assert "5e+11" in err[0] and not out.exists()
     assert time.perf_counter() - start < 5.0
 
 

@@ -152,13 +152,17 @@ def _cmd_hil(args: argparse.Namespace) -> int:
     from heli2dof.boards.base import BoardError, BoardUnavailable
     from heli2dof.boards.runner import Limits, RealtimeRun, status_stream
     from heli2dof.cli import UsageError
+    from heli2dof.scenario import ScenarioError
 
     scenario = _scenario(args.scenario)
     ts = scenario.sample_time_s
     if args.duration is not None:
         if _positive("--duration", args.duration) < ts:
             raise UsageError(f"--duration must be at least sample_time_s = {ts:g} s")
-        scenario = scenario.replace(duration_s=args.duration)
+        try:
+            scenario = scenario.replace(duration_s=args.duration)
+        except ScenarioError as exc:
+            raise UsageError(f"--duration {args.duration:g}: {exc}") from None
     _check_memory(scenario.n_samples, ts)
     limits = Limits(
         pitch_deg=_positive("--pitch-limit-deg", args.pitch_limit_deg),
