@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import pty
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -40,13 +43,15 @@ class LockstepBoard:
     def __init__(self, heli: VirtualHelicopter, ts: float) -> None:
         self.heli, self.ts, self.k, self.held = heli, ts, -1, (0.0, 0.0)
         self.received: list[tuple[float, float]] = []
+        self.token = 0
 
     def _command(self, wall: float) -> P.Reply:
         self.received.append(self.held)
-        return P.unpack_reply(self.heli.handle(P.Request(P.COMMAND, 0, *self.held), wall))
+        request = P.Request(P.COMMAND, 0, self.token, *self.held)
+        return P.unpack_reply(self.heli.handle(request, wall))
 
     def open(self, sample_time_s: float) -> None:
-        pass
+        self.token = P.unpack_reply(self.heli.handle(P.Request(P.CLAIM, 0, 0, 0.0, 0.0), 0.0)).token
 
     def read_encoders(self) -> tuple[int, int]:
         reply = self._command(self.k * self.ts)
@@ -77,18 +82,25 @@ EVERYTHING = {
 
 
 def read_log(path):
-    """Parse a trajectory.csv strictly: the header, then complete rows of numbers."""
+    """Parse a board run's trajectory.csv strictly: the header, complete rows of numbers
+    with an empty ``event``, then the last row: the 0 V of the stop and its reason.
+
+    Returns the sample rows and the last row's ``(t_s, v_pitch_V, v_yaw_V, event)``.
+    """
     with open(path, newline="") as fh:
         rows = list(csv.reader(fh))
-    assert rows[0] == list(CSV_COLUMNS)
-    assert all(len(r) == len(CSV_COLUMNS) for r in rows[1:])
-    table = np.array([[float(v) if v else np.nan for v in r] for r in rows[1:]]).reshape(
-        -1, len(CSV_COLUMNS)
-    )
+    assert rows[0] == [*CSV_COLUMNS, "event"]
+    assert all(len(r) == len(CSV_COLUMNS) + 1 for r in rows[1:])
+    stop = rows.pop()
+    assert stop[1:7] == [""] * 6 and stop[9:11] == ["", ""] and stop[-1]
+    last = (float(stop[0]), *(float(v) if v else np.nan for v in stop[7:9]), stop[-1])
+    assert all(r[-1] == "" for r in rows[1:])
+    table = np.array([[float(v) if v else np.nan for v in r[:-1]] for r in rows[1:]])
+    table = table.reshape(-1, len(CSV_COLUMNS))
     if len(table):
         ts = table[1, 0] - table[0, 0] if len(table) > 1 else 0.0
         np.testing.assert_allclose(table[:, 0], ts * np.arange(len(table)), atol=1e-12)
-    return table
+    return table, last
 
 
 def test_ideal_loop_reproduces_the_simulator(tmp_path):
@@ -108,7 +120,8 @@ def test_ideal_loop_reproduces_the_simulator(tmp_path):
     finally:
         heli.close()
     assert outcome.stop_reason is None and outcome.samples == scenario.n_samples
-    log = read_log(tmp_path / "trajectory.csv")
+    log, last = read_log(tmp_path / "trajectory.csv")
+    assert last[1:] == (0.0, 0.0, "0 V sent: completed")
     cfg, state, noise = sensor_arrays(scenario.sensor, sim.x[0], scenario.sample_time_s, 1)
     measured = np.array(
         [measure(cfg, state, tuple(x), 0.0, 0.0, k == 0) for k, x in enumerate(sim.x)]
@@ -215,8 +228,8 @@ def test_live_loop_tracks_the_offline_simulation(files):
         status = heli.status()
     assert done.returncode == 0, done.stderr
     assert (status.v_pitch_last, status.v_yaw_last) == (0.0, 0.0)
-    log = read_log(out / "trajectory.csv")
-    assert len(log) == 1250
+    log, last = read_log(out / "trajectory.csv")
+    assert len(log) == 1250 and last[1:] == (0.0, 0.0, "0 V sent and confirmed: completed")
     sim = simulate(scenario)
     x0 = sim.x[0]
     q = 2 * np.pi / np.array([4096, 8192])
@@ -229,21 +242,26 @@ def test_live_loop_tracks_the_offline_simulation(files):
     error_deg = np.degrees(np.abs(log[:, 1:3] - expected))
     timing = json.loads((out / "timing.json").read_text())
     assert timing["samples"] == 1250
-    tolerance = live_tolerance_deg(timing["jitter_max_s"])
+    tolerance = live_tolerance_deg(max(timing["jitter_max_s"], timing["plant_lag_max_s"]))
     assert error_deg.max() <= tolerance, (error_deg.max(axis=0), tolerance)
 
 
-def assert_stopped(done, says, out, last_zero_status=None):
-    """Non-zero exit, one clear line on stderr, and a log that parses."""
+def assert_stopped(done, says, out, last_zero_status=None, zero="0 V sent and confirmed"):
+    """Non-zero exit, one clear line on stderr, timing.json, and a log that parses and
+    ends with the 0 V of the stop and its reason; the rig's last command received 0 V."""
     lines = done.stderr.strip().splitlines()
     assert done.returncode != 0
     assert len(lines) == 1, lines
-    assert lines[0].startswith("stopped: ") and says in lines[0] and "0 V sent" in lines[0]
+    assert lines[0].startswith("stopped: ") and says in lines[0] and zero in lines[0]
     if last_zero_status is not None:
         assert (last_zero_status.v_pitch_last, last_zero_status.v_yaw_last) == (0.0, 0.0)
+        assert not last_zero_status.flags & P.OWNED  # released for the next run
     timing = json.loads((out / "timing.json").read_text())
     assert timing["stop_reason"] and says in timing["stop_reason"]
-    return read_log(out / "trajectory.csv")
+    log, last = read_log(out / "trajectory.csv")
+    assert last[1:3] == (0.0, 0.0) and last[3].startswith(zero) and says in last[3]
+    assert timing["samples"] == len(log) and timing["zero_volts_sent"]
+    return log
 
 
 def test_pitch_limit(files):
@@ -278,13 +296,18 @@ def test_helicopter_killed_mid_run(files):
         heli.kill()
         stdout, stderr = runner.communicate(timeout=30)
     done = subprocess.CompletedProcess(runner.args, runner.returncode, stdout, stderr)
-    log = assert_stopped(done, "virtual://", out)
+    log = assert_stopped(done, "virtual://", out, zero="0 V sent, not confirmed")
     assert done.returncode == 1 and len(log) >= 100
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.parametrize(
+    "sig", [signal.SIGHUP, signal.SIGTERM, signal.SIGINT, signal.SIGQUIT], ids=lambda s: s.name
+)
 def test_signal_to_the_runner(files, sig):
-    """SIGTERM, or Ctrl-C's SIGINT: 0 V, one line, exit 128 + the signal."""
+    """SIGHUP (a closed terminal), SIGTERM, Ctrl-C's SIGINT, SIGQUIT: the rig's last
+    command received is 0 V, the log's last row is that 0 V, timing.json is written,
+    one line, exit 128 + the signal. The helicopter's watchdog is 2 s, far longer than
+    the run lasts after the signal, so it cannot be what stopped the motors."""
     out = files / "term"
     with VirtualHeliProcess(["--scenario", str(files / "gentle.toml"), *PATIENT_HELI]) as heli:
         runner = start_hil(files / "gentle.toml", heli.url, out, *PATIENT)
@@ -292,9 +315,225 @@ def test_signal_to_the_runner(files, sig):
         runner.send_signal(sig)
         stdout, stderr = runner.communicate(timeout=30)
         status = heli.status()
+    assert not status.flags & P.WATCHDOG_TRIPPED
     done = subprocess.CompletedProcess(runner.args, runner.returncode, stdout, stderr)
     log = assert_stopped(done, f"{sig.name} received", out, status)
     assert done.returncode == 128 + sig and len(log) >= 100
+    timing = json.loads((out / "timing.json").read_text())
+    assert timing["board_watchdog_s"] == 2.0 and timing["zero_volts_confirmed"] is True
+
+
+def test_closing_the_terminal(files):
+    """The terminal goes away (its master side closed), then SIGHUP, as an SSH drop
+    does: the live status line can no longer be written, and still the run stops at
+    0 V with its log and timing, exit 129."""
+    out = files / "hup"
+    master, slave = pty.openpty()
+    with VirtualHeliProcess(["--scenario", str(files / "gentle.toml"), *PATIENT_HELI]) as heli:
+        runner = subprocess.Popen(
+            hil_command(files / "gentle.toml", heli.url, out, *PATIENT),
+            stdin=slave,
+            stdout=slave,
+            stderr=slave,
+            start_new_session=True,
+        )
+        os.close(slave)
+        _wait_for_rows(out / "trajectory.csv", 100)
+        os.read(master, 4096)  # the status line was being drawn
+        os.close(master)
+        runner.send_signal(signal.SIGHUP)
+        code = runner.wait(timeout=30)
+        status = heli.status()
+    assert code == 128 + signal.SIGHUP
+    assert (status.v_pitch_last, status.v_yaw_last) == (0.0, 0.0)
+    log, last = read_log(out / "trajectory.csv")
+    assert last[1:3] == (0.0, 0.0) and "SIGHUP received" in last[3]
+    assert json.loads((out / "timing.json").read_text())["samples"] == len(log)
+
+
+FLOOD = """
+import socket, struct, sys, time
+host, port, seconds = sys.argv[1], int(sys.argv[2]), float(sys.argv[3])
+request = struct.Struct("<4sBBHQQdd").pack  # protocol 2, written out: no package import
+junk = [request(b"H2DV", 2, 0, 0, i, i * 7919, -24.0, 24.0) for i in range(50)]
+junk += [request(b"H2DV", 2, 3, 0, 0, 0, 0.0, 0.0), request(b"H2DV", 2, 2, 0, 0, 0, 0.0, 0.0)]
+junk += [b"H2DV", b"x" * 40, request(b"H2DV", 1, 0, 0, 0, 0, -24.0, 24.0)]
+sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+sock.connect((host, port))
+sent, end = 0, time.monotonic() + seconds
+while time.monotonic() < end:  # bursts of 2 x 55 datagrams every 5 ms: 22,000 a second
+    for datagram in junk + junk:
+        try:
+            sock.send(datagram)
+            sent += 1
+        except OSError:
+            pass
+    time.sleep(0.005)
+print(sent)
+"""
+
+
+def tracking_rms_deg(log):
+    """RMS tracking error (deg) of pitch and yaw in a board run's log."""
+    return np.degrees(np.sqrt(np.mean((log[:, 1:3] - log[:, 5:7]) ** 2, axis=0)))
+
+
+def test_a_flood_from_another_process_is_ignored_and_counted(files):
+    """A second process floods the rig during a run, 22,000 datagrams a second (22 for
+    each of the run's): -24 V / +24 V commands with made-up tokens and sequence
+    numbers, claims, releases, junk and version 1 datagrams. (A flat-out flood also
+    takes a core from the run on this 2-core machine; that is a CPU load, not the
+    protocol, and is left out so the comparison measures what the protocol does.) The
+    run completes and tracks as a run without the flood does (both within the live
+    tolerance of the offline simulation, so their RMS tracking errors agree within the
+    sum of the two tolerances);
+    the foreign datagrams are counted and reported; a second run on the same
+    helicopter afterwards works."""
+    scenario = load_scenario(files / "gentle.toml").replace(duration_s=2.0)
+    expected = simulate(scenario)
+    runs = {}
+    with VirtualHeliProcess(["--scenario", str(files / "gentle.toml"), *PATIENT_HELI]) as heli:
+        for name in ("flood", "quiet"):
+            out = files / name
+            runner = start_hil(files / "gentle.toml", heli.url, out, "--duration", "2", *PATIENT)
+            if name == "flood":
+                _wait_for_rows(out / "trajectory.csv", 20)
+                flood = subprocess.run(
+                    [sys.executable, "-c", FLOOD, heli.host, str(heli.port), "1.0"],
+                    capture_output=True,
+                    text=True,
+                    timeout=60,
+                )
+                sent = int(flood.stdout)
+            stdout, stderr = runner.communicate(timeout=60)
+            runs[name] = (runner.returncode, stdout, stderr, heli.status())
+    code, stdout, stderr, status = runs["flood"]
+    assert code == 0 and stderr == "", stderr
+    timing = json.loads((files / "flood" / "timing.json").read_text())
+    foreign = timing["foreign_datagrams"]
+    assert 0 < foreign <= sent and foreign == status.foreign
+    assert f"; {foreign} foreign datagrams ignored -> " in stdout
+    quiet_code, quiet_stdout, _, quiet_status = runs["quiet"]
+    assert quiet_code == 0 and "foreign" not in quiet_stdout and quiet_status.foreign == 0
+    x0, q = expected.x[0], 2 * np.pi / np.array([4096, 8192])
+    truth = np.column_stack(
+        [
+            [quantize(v, x0[0], q[0]) for v in expected.x[:, 0]],
+            [quantize(v, x0[2], q[1]) for v in expected.x[:, 2]],
+        ]
+    )
+    rms, tolerance = {}, {}
+    for name in runs:
+        log, last = read_log(files / name / "trajectory.csv")
+        assert len(log) == 1000 and last[1:3] == (0.0, 0.0)
+        timing = json.loads((files / name / "timing.json").read_text())
+        # late is late on either side: the runner's starts, or the helicopter's reading
+        tolerance[name] = live_tolerance_deg(max(timing["jitter_max_s"], timing["plant_lag_max_s"]))
+        error_deg = np.degrees(np.abs(log[:, 1:3] - truth))
+        assert error_deg.max() <= tolerance[name], (name, error_deg.max(axis=0))
+        rms[name] = tracking_rms_deg(log)
+    # |rms(a) - rms(b)| <= max |a - b| <= the two tolerances: the metrics agree as the logs do
+    np.testing.assert_allclose(rms["flood"], rms["quiet"], rtol=0, atol=sum(tolerance.values()))
+
+
+def test_a_rig_in_use_refuses_a_second_run(files):
+    """While one run holds the rig, another is refused at once with one line; the first
+    goes on undisturbed."""
+    first_out, second_out = files / "first", files / "second"
+    with VirtualHeliProcess(["--scenario", str(files / "gentle.toml"), *PATIENT_HELI]) as heli:
+        first = start_hil(files / "gentle.toml", heli.url, first_out, "--duration", "60", *PATIENT)
+        _wait_for_rows(first_out / "trajectory.csv", 20)
+        second = run_hil(files / "gentle.toml", heli.url, second_out, "--duration", "1", *PATIENT)
+        assert first.poll() is None  # still running: the second met a rig in use
+        first.send_signal(signal.SIGTERM)
+        first.communicate(timeout=30)
+    lines = second.stderr.strip().splitlines()
+    assert second.returncode == 1 and len(lines) == 1
+    assert "the rig is claimed by another run" in lines[0] and not second_out.exists()
+    assert "SIGTERM received" in json.loads((first_out / "timing.json").read_text())["stop_reason"]
+
+
+def test_stop_on_foreign_datagrams(files):
+    """--max-foreign N: the run stops once the rig has ignored more than N."""
+    out = files / "foreign"
+    with VirtualHeliProcess(["--scenario", str(files / "gentle.toml"), *PATIENT_HELI]) as heli:
+        runner = start_hil(files / "gentle.toml", heli.url, out, "--max-foreign", "10", *PATIENT)
+        _wait_for_rows(out / "trajectory.csv", 20)
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        for _ in range(11):
+            sock.sendto(b"not a request", (heli.host, heli.port))
+        sock.close()
+        stdout, stderr = runner.communicate(timeout=30)
+        status = heli.status()
+    done = subprocess.CompletedProcess(runner.args, runner.returncode, stdout, stderr)
+    assert_stopped(
+        done, "11 foreign datagrams ignored by the rig, beyond the limit of 10", out, status
+    )
+    assert done.returncode == 1
+
+
+def test_non_finite_voltages_never_reach_the_board(tmp_path, monkeypatch):
+    """A controller that returns NaN (injected at its 50th sample): the run stops there
+    with the interlock, and the board never received a non-finite voltage."""
+    from heli2dof.controllers.pair import ControllerPair
+
+    original, calls = ControllerPair.step, []
+
+    def step(self, *args):
+        calls.append(1)
+        v, extra = original(self, *args)
+        return (np.array([np.nan, v[1]]) if len(calls) == 51 else v), extra
+
+    monkeypatch.setattr(ControllerPair, "step", step)
+    scenario = parse_scenario(EVERYTHING)
+    heli = VirtualHelicopter(scenario)
+    try:
+        board = LockstepBoard(heli, scenario.sample_time_s)
+        outcome = RealtimeRun(scenario).run(board, tmp_path)
+    finally:
+        heli.close()
+    assert outcome.stop_reason.startswith("non-finite voltages (nan, -4.5")
+    assert outcome.samples == 49 and outcome.exit_code == 1
+    assert np.isfinite(board.received).all() and board.received[-1] == (0.0, 0.0)
+
+
+def test_duration_beyond_memory_is_refused_before_the_board(files, capsys):
+    """``--duration 1e9`` (5e11 samples) would need terabytes: one line naming
+    ``--duration``, exit 2, at once (the scenario's own sample limit, or the memory check)."""
+    out = files / "huge"
+    start = time.perf_counter()
+    code = main(
+        ["hil", str(files / "gentle.toml"), "--board", "virtual://127.0.0.1:1", "--out", str(out)]
+        + ["--duration", "1e9"]
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and err[0].startswith("error: --duration 1e+09: ")
+    assert "5e+11" in err[0] and not out.exists()
+    assert time.perf_counter() - start < 5.0
+
+
+def test_memory_per_sample_is_within_the_stated_bound():
+    """What ``hil`` checks ``--duration`` against: a run's arrays per sample, at their
+    peak while being built, stay within ``BYTES_PER_SAMPLE``."""
+    import tracemalloc
+
+    from heli2dof.boards.runner import BYTES_PER_SAMPLE
+    from heli2dof.boards.session import LoopTiming
+
+    data = {
+        **EVERYTHING,
+        "duration_s": 200.0,
+        "sensor": {"model": "encoder", "noise_pitch_deg": 0.1},
+    }
+    scenario = parse_scenario(data)
+    RealtimeRun(scenario)  # compile and load once, outside the measurement
+    tracemalloc.start()
+    try:
+        kept = [RealtimeRun(scenario), LoopTiming(scenario.sample_time_s, scenario.n_samples)]
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert kept and 60 * scenario.n_samples < peak <= BYTES_PER_SAMPLE * scenario.n_samples
 
 
 @pytest.mark.parametrize(
