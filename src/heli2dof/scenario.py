@@ -27,8 +27,8 @@ MAX_COUNT = 10**8
 
 MAX_SAMPLES = 10**6
 """Upper bound on controller samples per run. A run keeps its whole trajectory in memory
-and ``heli2dof run`` writes and plots it: at this length that peaked at about 1 GB (and
-took 27 s) on the reference machine."""
+and ``heli2dof run`` writes and plots it: at this length that peaked at 977 MB (and took
+27 s) on the reference machine (``benchmarks/bench_long_jobs.py --long-run``)."""
 
 MAX_PLANT_STEPS = 10**9
 """Upper bound on RK4 steps per run (samples x steps per sample): about 75 s of one core."""

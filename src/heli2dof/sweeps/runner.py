@@ -391,11 +391,12 @@ CHUNK_BYTES = 128 * 2**20
 than ``--chunk``."""
 
 BYTES_PER_SAMPLE = 400
-"""Memory per controller sample of a run in a chunk: its kernel arrays and its result
-(measured: ``benchmarks/bench_memory.py``)."""
+"""Memory per controller sample of a run in a chunk: its kernel arrays and its result.
+Measured 198 bytes (``benchmarks/bench_long_jobs.py``); this leaves room to spare."""
 
 TRAJECTORY_BYTES = 8 * len(CSV_COLUMNS)
-"""Further bytes per sample when the run's trajectory table is kept (``--trajectories``)."""
+"""Further bytes per sample when the run's trajectory is kept (``--trajectories``): its
+table's float64 columns."""
 
 
 def check_runs(spec: SweepSpec) -> None:
