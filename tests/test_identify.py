@@ -148,7 +148,7 @@ def test_joint_fit_adds_the_information_of_its_logs() -> None:
             for s, ex in ((1, ex1), (2, ex2))]  # fmt: skip
     one = [identify([lg], FREE6, settings=Settings(starts=1)) for lg in logs]
     both = identify(logs, FREE6, settings=Settings(starts=1))
-    expected = 1.0 / np.sqrt(1.0 / one[0].std_error**2 + 1.0 / one[1].std_error**2)
+    expected = 1.0 / np.sqrt(1.0 / one[0].std_error ** 2 + 1.0 / one[1].std_error ** 2)
     np.testing.assert_allclose(both.std_error, expected, rtol=0.25)
     assert len(both.fits) == 2
     for i, key in enumerate(FREE6):

@@ -173,11 +173,13 @@ def reference_samples(
     Returns
     -------
     ndarray, shape (n_samples, 3)
-        ``out`` when given.
+        ``out`` when given; not finite where the spec's numbers overflow (e.g. a
+        period of 1e-320 s).
     """
-    raw = reference_signal(spec, np.arange(n_samples) * ts, out)
-    if spec.prefilter_rad_s > 0:
-        _prefilter(np.ascontiguousarray(raw[:, 0]), float(spec.prefilter_rad_s), float(ts), raw)
+    with np.errstate(all="ignore"):  # extreme specs overflow: the caller checks finiteness
+        raw = reference_signal(spec, np.arange(n_samples) * ts, out)
+        if spec.prefilter_rad_s > 0:
+            _prefilter(np.ascontiguousarray(raw[:, 0]), float(spec.prefilter_rad_s), float(ts), raw)
     return raw
 
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import csv
 import functools
-import json
 import sys
 import time
 from contextlib import contextmanager
@@ -214,7 +213,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 def _cmd_tune(args: argparse.Namespace) -> int:
     from heli2dof.jit import say_if_compiling
-    from heli2dof.outputs import staged_output
+    from heli2dof.outputs import json_document, staged_output
     from heli2dof.plotting.sweeps import plot_convergence
     from heli2dof.sweeps.tune import history_rows, load_tune, report, summary_lines, tune
 
@@ -231,7 +230,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         with _progress(not args.quiet, "tune runs") as (start, advance):
             start(spec.max_runs, 0)
             result = tune(spec, workers=args.workers, on_batch=advance)
-        (stage / "tune.json").write_text(json.dumps(report(spec, result), indent=2) + "\n")
+        (stage / "tune.json").write_text(json_document(report(spec, result)))
         header, rows = history_rows(spec, result)
         with open(stage / "history.csv", "w", newline="", encoding="utf-8") as fh:
             writer = csv.writer(fh)
