@@ -87,6 +87,9 @@ def _cmd_identify(args: argparse.Namespace) -> int:
               f"yaw {fit.fit_percent[1]:.2f} %")  # fmt: skip
     for w in ident.warnings:
         print(f"warning: {w}", file=sys.stderr)
+    if scenario.changes:
+        print("warning: --scenario's [[plant.change]] entries are not used: identify fits one "
+              "constant plant, starting from the initial [plant]", file=sys.stderr)  # fmt: skip
     print(f"-> {args.out} (identified.toml, identification.json, report.html, report.md)")
     return 0
 
