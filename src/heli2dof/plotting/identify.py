@@ -10,7 +10,7 @@ import numpy as np
 from heli2dof.identify.fit import Identification, LogFit
 from heli2dof.plotting import plt
 
-MAX_POINTS = 4000
+MAX_POINTS = 3000
 """Points drawn per line (longer logs are thinned evenly; the data are not changed)."""
 
 
@@ -34,8 +34,8 @@ def plot_log_fit(fit: LogFit, title: str, path: str | Path) -> None:
         res = np.degrees(lg.angles[k, c] - fit.prediction[k, c])
         rax.plot(t, res, color="tab:blue", linewidth=0.6)
         rax.set_ylabel(f"{name} residual (deg)")
-        for ts in fit.segment_starts_s:
-            rax.axvline(ts, color="0.8", linewidth=0.4, zorder=0)
+        rax.vlines(fit.segment_starts_s, 0, 1, transform=rax.get_xaxis_transform(),
+                   color="0.8", linewidth=0.4, zorder=0)  # fmt: skip
     for ax in axes:
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("time (s)")
