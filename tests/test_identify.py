@@ -19,9 +19,10 @@ from heli2dof.cli import main
 from heli2dof.engine import simulate
 from heli2dof.identify import Settings, check_log, identify, log_of, read_log
 from heli2dof.identify.excite import Excitation, excitation_toml
-from heli2dof.identify.fit import FREEABLE, Problem, evaluate, interval_quantiles
+from heli2dof.identify.fit import FREEABLE, Problem, evaluate
 from heli2dof.identify.kernel import predict
 from heli2dof.identify.logs import parse_column_map, write_measured_csv
+from heli2dof.identify.uncertainty import interval_quantiles
 from heli2dof.params import PlantParams
 from heli2dof.scenario import load_scenario, parse_scenario
 

@@ -3,7 +3,8 @@
 :func:`identify` fits chosen parameters of the package's own equations of motion to
 one or more logs by multiple shooting (:mod:`.fit`), with standard errors,
 intervals and identifiability warnings; :mod:`.logs` reads and checks the logs,
-:mod:`.report` writes the outputs, :mod:`.excite` designs an excitation experiment.
+:mod:`.uncertainty` gives the standard errors, intervals and warnings, :mod:`.report`
+writes the outputs, :mod:`.excite` designs an excitation experiment.
 """
 
 from heli2dof.identify.fit import Identification, Settings, identify
