@@ -67,14 +67,14 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         )  # fmt: skip
     except (LogError, ValueError) as exc:
         raise UsageError(str(exc)) from None
-    try:
-        ident = identify(logs, free, scenario.plant, settings, validate)
-    except FloatingPointError:
-        raise UsageError(
-            "the model diverged from every start on these logs: check the columns and units "
-            "(--columns) and the fixed [plant] values (--scenario)"
-        ) from None
-    with staged_output(args.out) as stage:
+    with staged_output(args.out) as stage:  # an unusable --out is refused before the fit
+        try:
+            ident = identify(logs, free, scenario.plant, settings, validate)
+        except FloatingPointError:
+            raise UsageError(
+                "the model diverged from every start on these logs: check the columns and "
+                "units (--columns) and the fixed [plant] values (--scenario)"
+            ) from None
         write_reports(ident, stage)
     for i, key in enumerate(ident.free):
         lo, hi = ident.interval[i]
