@@ -393,6 +393,17 @@ def test_skip_leaves_out_the_start_and_keeps_the_file_lines(excited, tmp_path, c
     assert code == 2 and "after skipping 19.5 s" in capsys.readouterr().err
 
 
+def test_an_unusable_out_is_refused_and_left_alone(excited, tmp_path, capsys) -> None:
+    out, _ = excited
+    target = tmp_path / "taken"
+    target.write_text("not a folder")
+    code = main(["identify", str(out / "trajectory.csv"), "--free", "K_pp_Nm_V", "--out",
+                 str(target)])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and "taken" in err and len(err.strip().splitlines()) == 1
+    assert target.read_text() == "not a folder"
+
+
 def test_bad_column_maps_are_refused() -> None:
     with pytest.raises(ValueError, match="unknown key"):
         parse_column_map("time=t")
