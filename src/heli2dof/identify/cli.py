@@ -150,7 +150,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "1/2-2 times them (4)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the starting points (0)")
-    p.add_argument("--skip-s", type=float, default=0.0,
-                   help="leave out each log's first seconds, e.g. the helicopter still on its "
-                   "stop (0)")
+    p.add_argument(
+        "--skip-s",
+        type=float,
+        default=0.0,
+        help="leave out each log's first seconds, e.g. the helicopter still on its stop (0)",
+    )
     p.set_defaults(handler=_cmd_identify)

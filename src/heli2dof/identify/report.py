@@ -239,8 +239,11 @@ def _html(ident: Identification, figures: list[tuple[str, Path]]) -> str:
     if ident.validation:
         parts += ["<h2>Validation</h2>", _html_table(_FIT_HEAD, _fit_rows(ident.validation))]
     if ident.starts:
-        parts += ["<h2>Starts</h2><p>Each start fitted on a subset of the segments; the best "
-                  "was refined on all.</p>", _html_table(_START_HEAD, _start_rows(ident))]
+        parts += [
+            "<h2>Starts</h2><p>Each start fitted on a subset of the segments; the best "
+            "was refined on all.</p>",
+            _html_table(_START_HEAD, _start_rows(ident)),
+        ]
     for title, path in figures:
         data = base64.b64encode(path.read_bytes()).decode()
         parts.append(f"<h2>{html.escape(title)}</h2><img src='data:image/png;base64,{data}'>")
