@@ -19,9 +19,10 @@ from heli2dof.cli import main
 from heli2dof.engine import simulate
 from heli2dof.identify import Settings, check_log, identify, log_of, read_log
 from heli2dof.identify.excite import Excitation, excitation_toml
-from heli2dof.identify.fit import FREEABLE, Problem, evaluate, interval_quantiles
+from heli2dof.identify.fit import FREEABLE, Problem, evaluate
 from heli2dof.identify.kernel import predict
 from heli2dof.identify.logs import LogError, parse_column_map, write_measured_csv
+from heli2dof.identify.uncertainty import interval_quantiles
 from heli2dof.params import PlantParams
 from heli2dof.scenario import load_scenario, parse_scenario
 
@@ -390,6 +391,17 @@ def test_skip_leaves_out_the_start_and_keeps_the_file_lines(excited, tmp_path, c
     code = main(["identify", str(out / "trajectory.csv"), "--free", "K_pp_Nm_V", "--out",
                  str(tmp_path / "i"), "--skip-s", "19.5"])  # fmt: skip
     assert code == 2 and "after skipping 19.5 s" in capsys.readouterr().err
+
+
+def test_an_unusable_out_is_refused_and_left_alone(excited, tmp_path, capsys) -> None:
+    out, _ = excited
+    target = tmp_path / "taken"
+    target.write_text("not a folder")
+    code = main(["identify", str(out / "trajectory.csv"), "--free", "K_pp_Nm_V", "--out",
+                 str(target)])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and "taken" in err and len(err.strip().splitlines()) == 1
+    assert target.read_text() == "not a folder"
 
 
 def test_bad_column_maps_are_refused() -> None:

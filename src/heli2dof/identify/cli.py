@@ -67,14 +67,14 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         )  # fmt: skip
     except (LogError, ValueError) as exc:
         raise UsageError(str(exc)) from None
-    try:
-        ident = identify(logs, free, scenario.plant, settings, validate)
-    except FloatingPointError:
-        raise UsageError(
-            "the model diverged from every start on these logs: check the columns and units "
-            "(--columns) and the fixed [plant] values (--scenario)"
-        ) from None
-    with staged_output(args.out) as stage:
+    with staged_output(args.out) as stage:  # an unusable --out is refused before the fit
+        try:
+            ident = identify(logs, free, scenario.plant, settings, validate)
+        except FloatingPointError:
+            raise UsageError(
+                "the model diverged from every start on these logs: check the columns and "
+                "units (--columns) and the fixed [plant] values (--scenario)"
+            ) from None
         write_reports(ident, stage)
     for i, key in enumerate(ident.free):
         lo, hi = ident.interval[i]
@@ -87,6 +87,9 @@ def _cmd_identify(args: argparse.Namespace) -> int:
               f"yaw {fit.fit_percent[1]:.2f} %")  # fmt: skip
     for w in ident.warnings:
         print(f"warning: {w}", file=sys.stderr)
+    if scenario.changes:
+        print("warning: --scenario's [[plant.change]] entries are not used: identify fits one "
+              "constant plant, starting from the initial [plant]", file=sys.stderr)  # fmt: skip
     print(f"-> {args.out} (identified.toml, identification.json, report.html, report.md)")
     return 0
 
