@@ -21,6 +21,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "heli2dof.boards.cli",
     "heli2dof.sweeps.cli",
     "heli2dof.experiments.paper",
+    "heli2dof.explore.cli",
 )
 """Modules that add subcommands (``register(subparsers)``), besides the core ones here."""
 

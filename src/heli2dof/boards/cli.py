@@ -8,6 +8,8 @@ import signal
 import sys
 from pathlib import Path
 
+from heli2dof.explore.cli import add_dashboard_arguments
+
 
 def _positive(flag: str, value: float) -> float:
     from heli2dof.cli import UsageError
@@ -92,6 +94,7 @@ def _cmd_hil(args: argparse.Namespace) -> int:
     from heli2dof.boards.base import BoardError, BoardUnavailable
     from heli2dof.boards.runner import Limits, RealtimeRun, status_stream
     from heli2dof.cli import UsageError
+    from heli2dof.explore.live import start_dashboard
 
     scenario = _scenario(args.scenario)
     ts = scenario.sample_time_s
@@ -122,6 +125,7 @@ def _cmd_hil(args: argparse.Namespace) -> int:
     except BoardURLError as exc:
         raise UsageError(str(exc)) from None
     run = RealtimeRun(scenario, limits)
+    dashboard = start_dashboard(args, scenario, out) if args.dashboard else None
     _rt_priority(args.rt_priority)
     try:
         board.open(ts)
@@ -135,7 +139,9 @@ def _cmd_hil(args: argparse.Namespace) -> int:
     except OSError as exc:
         board.close()
         raise UsageError(f"--out {out}: cannot write there ({exc.strerror})") from None
-    outcome = run.run(board, out, status_stream())
+    outcome = run.run(board, out, status_stream(), dashboard and dashboard.status)
+    if dashboard is not None:
+        dashboard.close()
     t = outcome.timing
     if outcome.stop_reason is not None:
         print(f"stopped: {outcome.stop_reason}; 0 V sent; log in {out}", file=sys.stderr)
@@ -204,4 +210,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="stop when the board is silent this long; a Quanser card's watchdog time (100)",
     )
     _add_rt_priority(hil)
+    add_dashboard_arguments(hil)
     hil.set_defaults(handler=_cmd_hil)

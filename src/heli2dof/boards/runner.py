@@ -20,9 +20,10 @@ late loop is not made to skip samples; it catches up.
 
 Safety. Both voltages go to 0 V and the run stops, with :class:`Interlock` naming
 the reason, when a measured pitch or rate leaves the limits, a value is not finite,
-the board fails or stops answering, the controller raises, or SIGINT/SIGTERM
-arrives. Whatever happens, the last command is 0 V (``try``/``finally``) and the log
-holds its header and complete rows only.
+the board fails or stops answering, the controller raises, SIGINT/SIGTERM
+arrives, or the :class:`LiveFeed` asks (the dashboard's STOP button). Whatever
+happens, the last command is 0 V (``try``/``finally``) and the log holds its header
+and complete rows only.
 
 Outputs. ``trajectory.csv`` has the simulator's columns
 (:data:`~heli2dof.engine.result.CSV_COLUMNS`): ``t_s`` is ``k Ts``, the angles and
@@ -47,7 +48,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, Protocol, TextIO
 
 import numpy as np
 
@@ -102,6 +103,13 @@ class LoopTiming:
         self.start = np.zeros(n)
         self.end = np.zeros(n)
         self.n = 0
+
+    @classmethod
+    def of(cls, period_s: float, start: np.ndarray, end: np.ndarray) -> LoopTiming:
+        """The timing of samples already recorded elsewhere (starts and ends, s)."""
+        timing = cls(period_s, 0)
+        timing.start, timing.end, timing.n = start, end, len(start)
+        return timing
 
     def record(self, start: float, end: float) -> None:
         """Add one sample's start and end (s, :func:`time.perf_counter`)."""
@@ -223,6 +231,23 @@ class RunOutcome:
     timing: dict[str, Any]
 
 
+class LiveFeed(Protocol):
+    """Where a run publishes each sample as it goes, and from where a stop can come
+    (:class:`heli2dof.explore.live.LiveStatus`, read by the dashboard's process).
+
+    Each call is made from the loop and must take microseconds, never block.
+    """
+
+    STOP_MESSAGE: str
+    """The interlock's reason when a stop was requested."""
+
+    def publish(self, k: int, start: float, end: float, row: np.ndarray) -> None: ...
+
+    def stop_requested(self) -> bool: ...
+
+    def finish(self) -> None: ...
+
+
 def _check(x: tuple[float, float, float, float], limits: Limits) -> None:
     if not all(math.isfinite(v) for v in x):
         raise Interlock(f"non-finite measurement {x}")
@@ -296,7 +321,13 @@ class RealtimeRun:
         )
         return x, v, row
 
-    def run(self, board: Board, out_dir: str | Path, status: TextIO | None = None) -> RunOutcome:
+    def run(
+        self,
+        board: Board,
+        out_dir: str | Path,
+        status: TextIO | None = None,
+        live: LiveFeed | None = None,
+    ) -> RunOutcome:
         """Run against an opened board, logging into ``out_dir``; the board is closed after.
 
         Parameters
@@ -307,6 +338,8 @@ class RealtimeRun:
             An existing folder for ``trajectory.csv`` and ``timing.json``.
         status : text stream, optional
             Where the live one-line status goes (``None``: nowhere).
+        live : LiveFeed, optional
+            Gets every sample as it is logged, and may ask for a stop (the dashboard).
         """
         out = Path(out_dir)
         ts, n = self.scenario.sample_time_s, self.scenario.n_samples
@@ -319,6 +352,8 @@ class RealtimeRun:
                     if flag["signal"] is not None:
                         sig = flag["signal"]
                         raise Interlock(f"{signal.Signals(sig).name} received", 128 + sig)
+                    if live is not None and live.stop_requested():
+                        raise Interlock(live.STOP_MESSAGE)
                     try:
                         counts = board.read_next_sample()
                         start = time.perf_counter()
@@ -329,6 +364,8 @@ class RealtimeRun:
                     end = time.perf_counter()
                     timing.record(start, end)
                     log.append(row, end)
+                    if live is not None:
+                        live.publish(k, start, end, row)
                     if status is not None and end - last_status >= STATUS_S:
                         _status_line(status, k * ts, x, v, timing.missed())
                         last_status = end
@@ -341,6 +378,8 @@ class RealtimeRun:
             summary = timing.summary()
             summary.update(board=board.url, stop_reason=reason)
             _write_json(out / "timing.json", summary)
+            if live is not None:
+                live.finish()
             if status is not None:
                 status.write("\n")
                 status.flush()
