@@ -109,7 +109,12 @@ def chromium_executable() -> str | None:
 @pytest.fixture(scope="session")
 def chromium(tmp_path_factory):
     """A headless Chromium driven by Playwright (a persistent context with a fresh
-    profile); the test is skipped, saying why, where there is no browser."""
+    profile); the test is skipped, saying why, where there is no browser.
+
+    Pages' Content-Security-Policy is bypassed: Playwright's waits evaluate strings,
+    and a test that a page loads nothing from elsewhere must see the attempt, which
+    the policy would otherwise block before any request is made.
+    """
     try:
         from playwright.sync_api import sync_playwright
     except ImportError:
@@ -128,6 +133,7 @@ def chromium(tmp_path_factory):
             args=list(CHROMIUM_FLAGS),
             viewport={"width": 1400, "height": 950},
             accept_downloads=True,
+            bypass_csp=True,
         )
         try:
             yield context

@@ -4,7 +4,7 @@
 
 const S = {
   doc: {},            // the scenario document as in a file: only what differs from defaults
-  base: {},           // the document the page started from (pinned runs are labelled by the diff)
+  baseFull: null,     // the first run's complete document (runs are labelled by the diff)
   name: "scenario",
   templates: {},      // array-of-tables key -> a new entry
   signature: "",      // the keys and kinds the form was built for
@@ -71,8 +71,9 @@ function flatDoc(doc, prefix = "", out = {}) {
   return out;
 }
 
-function describeDiff(doc) {
-  const a = flatDoc(S.base), b = flatDoc(doc);
+// What differs between a run's complete document and the first run's.
+function describeDiff(full) {
+  const a = flatDoc(S.baseFull), b = flatDoc(full);
   const keys = [...new Set([...Object.keys(a), ...Object.keys(b)])].filter((k) => a[k] !== b[k]);
   if (!keys.length) return S.name;
   return keys.map((k) => `${k.split(".").slice(-2).join(".")}=${b[k] === undefined ? "default" : b[k]}`).join(", ");
@@ -102,13 +103,17 @@ function fromSlider(r, pos) {
 
 // A typed value as the file would hold it; text that is not a number is sent as is,
 // so that the parser's own message says what is wrong with it.
-function typed(text, kind) {
+function typed(text) {
   const t = text.trim();
   if (t !== "" && !Number.isNaN(Number(t))) {
-    const v = Number(t);
-    return kind === "integer" && Number.isInteger(v) ? v : v;
+    return Number(t);
   }
   return t;
+}
+
+// A text box for numbers: whatever is typed goes to the parser, which says what is wrong.
+function numberBox() {
+  return Object.assign(document.createElement("input"), { type: "text", inputMode: "decimal" });
 }
 
 function change(key, value) {
@@ -129,7 +134,7 @@ function row(control) {
   if (k === "number") {
     const r = sliderRange(control.key, control.value);
     const slider = Object.assign(document.createElement("input"), { type: "range", min: 0, max: 1000, step: 1 });
-    const box = Object.assign(document.createElement("input"), { type: "number", step: "any" });
+    const box = numberBox();
     slider.className = "slider";
     box.className = "value";
     slider.value = toSlider(r, control.value);
@@ -139,14 +144,14 @@ function row(control) {
       box.value = v;
       change(control.key, v);
     });
-    box.addEventListener("change", () => change(control.key, typed(box.value, k)));
+    box.addEventListener("change", () => change(control.key, typed(box.value)));
     div.append(slider, box);
   } else if (k === "integer" || k === "text") {
     div.classList.add("wide");
-    const box = Object.assign(document.createElement("input"), { type: k === "text" ? "text" : "number" });
+    const box = k === "text" ? Object.assign(document.createElement("input"), { type: "text" }) : numberBox();
     box.className = "value";
     box.value = control.value;
-    box.addEventListener("change", () => change(control.key, k === "text" ? box.value : typed(box.value, k)));
+    box.addEventListener("change", () => change(control.key, k === "text" ? box.value : typed(box.value)));
     div.appendChild(box);
   } else if (k === "bool") {
     div.classList.add("wide");
@@ -168,12 +173,13 @@ function row(control) {
     const wrap = document.createElement("div");
     wrap.className = "vector";
     control.value.forEach((v, i) => {
-      const box = Object.assign(document.createElement("input"), { type: "number", step: "any", value: v });
+      const box = numberBox();
+      box.value = v;
       box.className = "value";
       box.title = `${control.key}[${i}]`;
       box.addEventListener("change", () => {
         const list = [...(getKey(S.doc, control.key) || control.value)];
-        list[i] = typed(box.value, "number");
+        list[i] = typed(box.value);
         change(control.key, list);
       });
       wrap.appendChild(box);
@@ -316,7 +322,8 @@ function accept(job, body) {
     const full = getKey(body.full, key);
     if (getKey(S.doc, key) !== undefined && full !== undefined) setKey(S.doc, key, structuredClone(full));
   }
-  S.current = { series, metrics: body.metrics, doc: job.doc, label: describeDiff(job.doc), stride: body.stride };
+  if (S.baseFull === null) S.baseFull = body.full;
+  S.current = { series, metrics: body.metrics, doc: job.doc, label: describeDiff(body.full), stride: body.stride };
   const signature = body.controls.map((c) => c.key + ":" + c.kind + ":" + (c.choices || []).join("|")).join(",");
   if (signature !== S.signature) {
     buildForm(body.controls);
@@ -437,6 +444,11 @@ function drawMetrics() {
   }
   const pins = document.getElementById("pinned");
   pins.replaceChildren();
+  const now = document.createElement("span");
+  now.className = "pin";
+  now.style.background = "#263238";
+  now.textContent = `this run: ${S.current.label}`;
+  pins.appendChild(now);
   S.pinned.forEach((run, i) => {
     const span = document.createElement("span");
     span.className = "pin";
@@ -542,7 +554,9 @@ function setTime(t, fromPlot = false) {
   if (!S.current) return;
   S.time = t;
   const end = lastTime();
-  document.getElementById("time").value = end > 0 ? Math.round((1000 * t) / end) : 0;
+  const slider = document.getElementById("time");
+  slider.max = end;
+  slider.value = t;
   document.getElementById("time-label").textContent = `t = ${t.toFixed(2)} s of ${end.toFixed(1)} s`;
   drawHeli();
   if (fromPlot) return;
@@ -593,7 +607,6 @@ async function start() {
   }
   const body = await response.json();
   S.doc = body.document;
-  S.base = structuredClone(body.document);
   S.name = body.name;
   S.templates = body.templates;
   document.getElementById("pin").addEventListener("click", pin);
@@ -602,7 +615,7 @@ async function start() {
   document.getElementById("export-csv").addEventListener("click", () => exportFile("csv"));
   document.getElementById("play").addEventListener("click", play);
   document.getElementById("time").addEventListener("input", (e) => {
-    if (S.current) setTime((Number(e.target.value) / 1000) * lastTime());
+    if (S.current) setTime(Number(e.target.value));
   });
   schedule();
 }
