@@ -28,10 +28,10 @@ from heli2dof.explore.live import LiveStatus
 def test_live_status_is_shared_between_processes(tmp_path):
     """Rows published in one mapping are read through another; STOP goes the other way."""
     rng = np.random.default_rng(5)
-    writer = LiveStatus.create(50, 0.002)
+    writer = LiveStatus.create(50, 0.01)
     reader = LiveStatus.attach(writer.path)
     rows = rng.normal(size=(30, len(CSV_COLUMNS)))
-    start = 10.0 + 0.002 * np.arange(30) + rng.uniform(0, 1e-4, 30)
+    start = 10.0 + 0.01 * np.arange(30) + rng.uniform(0, 1e-4, 30)
     end = start + rng.uniform(1e-5, 1e-3, 30)
     for k in range(30):
         writer.publish(k, start[k], end[k], rows[k])
@@ -44,10 +44,18 @@ def test_live_status_is_shared_between_processes(tmp_path):
         if name.endswith("_rad"):
             expected = np.degrees(expected)
         np.testing.assert_array_equal(sent[:, j], expected)
-    timing = LoopTiming(0.002, 50)
+    timing = LoopTiming(0.01, 50)
     for k in range(30):
         timing.record(start[k], end[k])
     assert body["timing"] == timing.summary()
+    # a faster loop is sent thinned to PLOT_HZ for the plots: every 5th sample at 500 Hz
+    fast = LiveStatus.create(50, 0.002)
+    for k in range(30):
+        fast.publish(k, start[k], end[k], rows[k])
+    body = live_body(LiveStatus.attach(fast.path), tmp_path, since=12)
+    assert body["first"] == 15 and body["stride"] == 5
+    np.testing.assert_array_equal(np.array(body["rows"])[:, 0], rows[15:30:5, 0])
+    fast.close(remove=True)
     reader.request_stop()
     assert writer.stop_requested()
     (tmp_path / "timing.json").write_text(json.dumps({"stop_reason": "x"}))

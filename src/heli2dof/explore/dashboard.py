@@ -8,9 +8,9 @@ and serves
 - ``/``: the page (``static/live.html``), which polls ``/api/live`` every
   :data:`POLL_MS` ms;
 - ``/api/live?since=K``: the samples from ``K`` on (at most the last
-  :data:`WINDOW_S` seconds of them), the timing statistics so far
-  (:meth:`~heli2dof.boards.runner.LoopTiming.summary`, as in ``timing.json``), and,
-  once the run is over, ``timing.json`` itself;
+  :data:`WINDOW_S` seconds of them, at most :data:`PLOT_HZ` per second), the timing statistics so far
+  (:meth:`~heli2dof.boards.runner.LoopTiming.summary`, as in ``timing.json``, at most
+  :data:`TIMING_S` old), and, once the run is over, ``timing.json`` itself;
 - ``/api/stop`` (POST): the STOP request; the runner sets 0 V at its next sample.
 
 Every request needs the token (:mod:`heli2dof.explore.server`). The process drops any
@@ -24,6 +24,7 @@ import math
 import os
 import sys
 import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -45,11 +46,19 @@ from heli2dof.explore.server import (
     url_of,
 )
 
-POLL_MS = 40
-"""The page asks for new samples this often (ms): 25 updates a second."""
+POLL_MS = 25
+"""The page asks for new samples this often (ms, from the start of one request to the
+next): 40 updates a second where the machine keeps up."""
+
+TIMING_S = 0.25
+"""The timing statistics on the page are at most this old (s)."""
 
 WINDOW_S = 20.0
 """The page shows the last this many seconds (s)."""
+
+PLOT_HZ = 100.0
+"""The page plots at most this many samples per second of the run (every k-th sample;
+the timing statistics use all of them)."""
 
 SENT = ("t_s", "pitch_rad", "pitch_ref_rad", "yaw_rad", "yaw_ref_rad", "v_pitch_V", "v_yaw_V")
 """Log columns sent to the page (angles are sent in degrees)."""
@@ -62,21 +71,42 @@ def _finite(value: Any) -> Any:
     return None if isinstance(value, float) and not math.isfinite(value) else value
 
 
-def live_body(status: LiveStatus, out_dir: Path, since: int) -> dict[str, Any]:
+class TimingCache:
+    """The timing statistics of the samples so far, recomputed at most every
+    :data:`TIMING_S` (a summary of 30 000 samples takes some 2.5 ms)."""
+
+    def __init__(self) -> None:
+        self.at, self.summary = -math.inf, None
+
+    def get(self, status: LiveStatus, count: int, final: bool) -> dict[str, Any]:
+        """The summary of the first ``count`` samples (fresh when ``final``)."""
+        now = time.monotonic()
+        if final or self.summary is None or now - self.at >= TIMING_S:
+            s, ts = status.samples, float(status.header[PERIOD])
+            timing = LoopTiming.of(ts, s[:count, START], s[:count, END]).summary()
+            self.at, self.summary = now, {k: _finite(v) for k, v in timing.items()}
+        return self.summary
+
+
+def live_body(
+    status: LiveStatus, out_dir: Path, since: int, timing: TimingCache | None = None
+) -> dict[str, Any]:
     """The answer of ``/api/live?since=K``."""
     done = status.done  # read before the count: every row of a finished run is then in
     count = status.count
     ts = float(status.header[PERIOD])
     first = min(max(since, count - math.ceil(WINDOW_S / ts)), count)
-    rows = status.samples[first:count, _COLUMNS].copy()
+    stride = max(1, round(1.0 / (PLOT_HZ * ts)))
+    first += -first % stride  # every stride-th sample of the run: k = 0, stride, ...
+    rows = status.samples[first:count:stride, _COLUMNS].copy()
     rows[:, _DEGREES] = np.degrees(rows[:, _DEGREES])
-    timing = LoopTiming.of(ts, status.samples[:count, START], status.samples[:count, END])
     body: dict[str, Any] = {
         "first": first,
+        "stride": stride,
         "count": count,
         "columns": list(SENT),
         "rows": rows.tolist(),
-        "timing": {k: _finite(v) for k, v in timing.summary().items()},
+        "timing": (timing or TimingCache()).get(status, count, final=done),
         "done": done,
         "sample_time_s": ts,
         "samples_planned": int(status.samples.shape[0]),
@@ -91,12 +121,14 @@ def live_body(status: LiveStatus, out_dir: Path, since: int) -> dict[str, Any]:
 def create_app(status: LiveStatus, out_dir: Path, token: str, host: str) -> Starlette:
     """The dashboard's Starlette app."""
 
+    timing = TimingCache()
+
     async def live(request: Request) -> Response:
         try:
             since = max(0, int(request.query_params.get("since", "0")))
         except ValueError:
             return JSONResponse({"error": "since must be a whole number"}, status_code=400)
-        return JSONResponse(live_body(status, out_dir, since))
+        return JSONResponse(live_body(status, out_dir, since, timing))
 
     async def stop(request: Request) -> Response:
         status.request_stop()

@@ -397,7 +397,7 @@ function drawPlots() {
     scales: { x: { time: false } },
     series: panelSeries(panel),
     axes: [{}, { size: 50 }],
-    cursor: { sync: { key: "heli" } },
+    cursor: { sync: { key: "heli" }, y: false },
     legend: { live: true },
     hooks: { setCursor: [cursorMoved] },
   }, panelData(panel), box));

@@ -45,7 +45,7 @@ function append(body) {
     L.columns = body.columns;
     L.data = body.columns.map(() => []);
   }
-  const keep = Math.ceil(L.windowS / body.sample_time_s);
+  const keep = Math.ceil(L.windowS / (body.sample_time_s * body.stride));
   for (const row of body.rows) row.forEach((v, i) => L.data[i].push(v));
   const extra = L.data[0].length - keep;
   if (extra > 0) L.data.forEach((col) => col.splice(0, extra));
@@ -90,6 +90,7 @@ function updateRate() {
 }
 
 async function poll() {
+  const began = performance.now();
   let body;
   try {
     const response = await api(`/api/live?since=${L.count}`);
@@ -120,7 +121,7 @@ async function poll() {
     if (body.result) showTiming(body.result, rate);
     return;
   }
-  setTimeout(poll, body.poll_ms);
+  setTimeout(poll, Math.max(0, body.poll_ms - (performance.now() - began)));
 }
 
 async function stop() {
