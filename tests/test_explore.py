@@ -37,7 +37,7 @@ from heli2dof.explore.server import (
     is_loopback,
     listen,
 )
-from heli2dof.scenario import Scenario, ScenarioError, load_scenario, parse_scenario
+from heli2dof.scenario import Scenario, ScenarioError, load_scenario, parse_scenario, read_toml
 
 EVERY_KIND = {
     "duration_s": 3.0,
@@ -65,8 +65,12 @@ EVERY_KIND = {
 """A scenario touching every kind of key: arrays of tables, nested tables, vectors, bools."""
 
 
+USER_CLASS = Path(__file__).parent / "user" / "bs.toml"
+"""A scenario whose controller is a user's class with options."""
+
+
 def every_scenario() -> list[Scenario]:
-    return [Scenario(), parse_scenario(EVERY_KIND, "every")] + [
+    return [Scenario(), parse_scenario(EVERY_KIND, "every"), load_scenario(USER_CLASS)] + [
         load_scenario(p) for p in shipped_scenarios().values()
     ]
 
@@ -91,7 +95,7 @@ def test_document_has_every_field_of_the_schema():
             elif isinstance(value, tuple) and value and dataclasses.is_dataclass(value[0]):
                 for entry in value:
                     leaves(entry, out)
-            elif f.name != "values":
+            elif f.name not in ("values", "class_name", "options"):
                 out.append(f.name.rstrip("_"))
         return out
 
@@ -103,6 +107,14 @@ def test_document_has_every_field_of_the_schema():
             assert "controller.model.J_yaw_kg_m2" in keys
             continue
         assert name in last, name
+
+
+def test_a_controller_class_has_its_own_keys():
+    """A user's class: its name and options are controls, the built-in laws' are not."""
+    scenario = load_scenario(USER_CLASS)
+    keys = [k for k in flatten(scenario_document(scenario)) if k.startswith("controller.")]
+    assert keys == ["controller.model_mass_kg", "controller.class", "controller.options.c1"]
+    assert scenario_document(scenario)["controller"]["class"] == scenario.controller.class_name
 
 
 def test_choices_come_from_the_parser(monkeypatch):
@@ -241,6 +253,22 @@ def test_exports_run_unchanged(client, tmp_path):
     path.write_text(toml)
     assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 0
     assert csv == (tmp_path / "out" / "trajectory.csv").read_text()
+
+
+def test_a_controller_class_is_explored_and_exported(tmp_path):
+    """A user's class from a file beside the scenario: its options are controls, and the
+    downloaded TOML runs from another folder (the class's file by its absolute path)."""
+    explorer = Explorer(read_toml(USER_CLASS), "bs", USER_CLASS.parent)
+    document = {**read_toml(USER_CLASS), "duration_s": 2.0}
+    body = explorer.run(document)
+    keys = [c["key"] for c in body["controls"]]
+    assert "controller.options.c1" in keys and "controller.pitch" not in keys
+    path = tmp_path / "elsewhere" / "bs.toml"
+    path.parent.mkdir()
+    path.write_text(explorer.toml(document))
+    assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 0
+    ran = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert ran == body["metrics"]
 
 
 def test_the_token_is_required(client):

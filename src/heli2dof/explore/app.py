@@ -119,16 +119,19 @@ class Explorer:
         The starting document (a scenario file's TOML mapping).
     name : str
         The scenario's name when the document has none (the file's stem).
+    folder : Path, optional
+        The scenario file's folder, against which a relative ``controller.class``
+        file is found (default: the working directory).
     """
 
-    def __init__(self, document: Mapping[str, Any], name: str) -> None:
-        self.document, self.name = dict(document), name
+    def __init__(self, document: Mapping[str, Any], name: str, folder: Path | None = None) -> None:
+        self.document, self.name, self.folder = dict(document), name, folder
         self._choices: dict[str, tuple[str, ...] | None] = {}
         self.scenario(self.document)  # refuse a bad start before serving
 
     def scenario(self, document: Mapping[str, Any]) -> Scenario:
         """Validate a document (raises :class:`~heli2dof.scenario.ScenarioError`)."""
-        return parse_scenario(document, name=self.name)
+        return parse_scenario(document, name=self.name, folder=self.folder)
 
     def controls(self, full: Mapping[str, Any]) -> list[dict[str, Any]]:
         """One entry per key of the complete document ``full``: key, value, kind, choices."""
@@ -167,8 +170,16 @@ class Explorer:
         return body
 
     def toml(self, document: Mapping[str, Any]) -> str:
-        """The document as TOML, after checking it is a valid scenario."""
-        self.scenario(document)
+        """The document as TOML, after checking it is a valid scenario.
+
+        A controller class given by a relative file is written with its absolute
+        path, so the file runs from wherever it is saved.
+        """
+        from heli2dof.sweeps.spec import with_values
+
+        controller = self.scenario(document).controller
+        if controller.is_class:
+            document = with_values(document, {"controller.class": controller.class_name})
         return to_toml(document)
 
     def csv(self, document: Mapping[str, Any]) -> str:

@@ -15,8 +15,8 @@ def _cmd_explore(args: argparse.Namespace) -> int:
 
     if args.scenario:
         scenario = load_scenario(args.scenario)  # one-line error for a bad file
-        document = read_toml(resolve_scenario_path(args.scenario))
-        explorer = Explorer(document, scenario.name)
+        path = resolve_scenario_path(args.scenario)
+        explorer = Explorer(read_toml(path), scenario.name, path.resolve().parent)
     else:
         explorer = Explorer({}, "scenario")
     explorer.run(explorer.document)  # compile and load the kernels before the page asks

@@ -8,9 +8,10 @@ and serves
 - ``/``: the page (``static/live.html``), which polls ``/api/live`` every
   :data:`POLL_MS` ms;
 - ``/api/live?since=K``: the samples from ``K`` on (at most the last
-  :data:`WINDOW_S` seconds of them, at most :data:`PLOT_HZ` per second), the timing statistics so far
-  (:meth:`~heli2dof.boards.runner.LoopTiming.summary`, as in ``timing.json``, at most
-  :data:`TIMING_S` old), and, once the run is over, ``timing.json`` itself;
+  :data:`WINDOW_S` seconds of them, at most :data:`PLOT_HZ` per second), the timing
+  statistics so far (:meth:`~heli2dof.boards.runner.LoopTiming.summary`, as in
+  ``timing.json``, at most :data:`TIMING_S` old), and, once the run is over,
+  ``timing.json`` itself;
 - ``/api/stop`` (POST): the STOP request; the runner sets 0 V at its next sample.
 
 Every request needs the token (:mod:`heli2dof.explore.server`). The process drops any

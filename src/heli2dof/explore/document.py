@@ -30,6 +30,7 @@ from typing import Any
 
 import tomli_w
 
+from heli2dof.scenario import _CLASS_KEYS as CLASS_KEYS  # the keys that go with class
 from heli2dof.scenario import Scenario, ScenarioError, parse_scenario
 
 FILE_NAMES: Mapping[str, str] = {
@@ -38,6 +39,7 @@ FILE_NAMES: Mapping[str, str] = {
     "changes": "plant.change",
     "disturbances": "disturbance",
     "backstepping_yaw": "backstepping.yaw",
+    "class_name": "class",
 }
 """Fields whose key in the file is another (dotted, relative to the field's table)."""
 
@@ -92,8 +94,18 @@ def scenario_document(scenario: Scenario) -> dict[str, Any]:
     """The complete TOML mapping of ``scenario``: every key, defaults included.
 
     ``parse_scenario(scenario_document(s), s.name) == s`` for every valid scenario.
+    The one rule the dataclasses do not tell: a controller class (``[controller]
+    class``) and the built-in laws exclude each other's keys, so the ``[controller]``
+    table holds the keys of the one in use.
     """
-    return _table(scenario)
+    document = _table(scenario)
+    table = document["controller"]
+    if scenario.controller.is_class:
+        document["controller"] = {k: v for k, v in table.items() if k in CLASS_KEYS}
+    else:
+        table.pop("class")
+        table.pop("options")
+    return document
 
 
 def to_toml(document: Mapping[str, Any]) -> str:
