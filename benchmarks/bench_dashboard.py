@@ -29,11 +29,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-from bench_explore import FLAGS
 from bench_realtime import SCENARIO, cpu_ticks
+from docs_table import write_between
 
 from heli2dof.boards.process import VirtualHeliProcess
 from heli2dof.engine.result import CSV_COLUMNS
+from heli2dof.explore import chromium
 from heli2dof.explore.live import LiveStatus
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -139,14 +140,7 @@ def main() -> None:
     print(f"publish + stop_requested: {cost:.2f} us per sample", flush=True)
     results = []
     with tempfile.TemporaryDirectory() as tmp, sync_playwright() as pw:
-        context = pw.chromium.launch_persistent_context(
-            str(Path(tmp) / "profile"),
-            executable_path=os.environ.get("HELI2DOF_CHROMIUM", "/usr/bin/chromium"),
-            headless=True,
-            args=FLAGS,
-            viewport={"width": 1300, "height": 700},
-            bypass_csp=True,
-        )
+        context = chromium.launch(pw, Path(tmp) / "profile", 1300, 700)
         for round_ in range(1, args.repeat + 1):
             order = (False, True) if round_ % 2 else (True, False)
             for dashboard in order:
@@ -171,10 +165,7 @@ def main() -> None:
     )
     print(text)
     if not args.no_docs:
-        doc = DOC.read_text()
-        head, rest = doc.split(START)
-        _, tail = rest.split(END)
-        DOC.write_text(f"{head}{START}\n{text}{END}{tail}")
+        write_between(DOC, START, END, text)
 
 
 if __name__ == "__main__":

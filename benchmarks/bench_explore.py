@@ -28,21 +28,14 @@ import time
 from pathlib import Path
 
 import numpy as np
+from docs_table import write_between
+
+from heli2dof.explore import chromium
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "explorer.md"
 START, END = "<!-- bench-explore:start -->", "<!-- bench-explore:end -->"
 GOAL_MS = 150.0
-FLAGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 
 FAST = 'duration_s = 60.0\nsample_time_s = {ts}\n[controller]\npitch = "ibs"\n'
 
@@ -106,14 +99,7 @@ def main() -> None:
     args = parser.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as tmp, sync_playwright() as pw:
-        context = pw.chromium.launch_persistent_context(
-            str(Path(tmp) / "profile"),
-            executable_path=os.environ.get("HELI2DOF_CHROMIUM", "/usr/bin/chromium"),
-            headless=True,
-            args=FLAGS,
-            viewport={"width": 1400, "height": 950},
-            bypass_csp=True,
-        )
+        context = chromium.launch(pw, Path(tmp) / "profile")
         for label, scenario in CASES.items():
             proc, url = start_explorer(scenario, Path(tmp))
             try:
@@ -145,10 +131,7 @@ def main() -> None:
     )
     print(text)
     if not args.no_docs:
-        doc = DOC.read_text()
-        head, rest = doc.split(START)
-        _, tail = rest.split(END)
-        DOC.write_text(f"{head}{START}\n{text}{END}{tail}")
+        write_between(DOC, START, END, text)
 
 
 if __name__ == "__main__":

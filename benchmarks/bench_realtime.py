@@ -29,6 +29,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from docs_table import write_between
+
 from heli2dof.boards.process import VirtualHeliProcess
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -198,10 +200,7 @@ def main() -> None:
     )
     print(text)
     if not args.no_docs:
-        doc = DOC.read_text()
-        head, rest = doc.split(START)
-        _, tail = rest.split(END)
-        DOC.write_text(f"{head}{START}\n{text}{END}{tail}")
+        write_between(DOC, START, END, text)
 
 
 if __name__ == "__main__":

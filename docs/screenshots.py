@@ -9,7 +9,6 @@ a virtual helicopter, a few seconds in.
 
 from __future__ import annotations
 
-import os
 import re
 import subprocess
 import sys
@@ -20,10 +19,9 @@ from pathlib import Path
 from playwright.sync_api import sync_playwright
 
 from heli2dof.boards.process import VirtualHeliProcess
+from heli2dof.explore import chromium
 
 DOCS = Path(__file__).resolve().parent
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run"]
-FLAGS += ["--disable-background-networking", "--disable-component-update", "--disable-sync"]
 GENTLE = """
 duration_s = 60.0
 sample_time_s = 0.002
@@ -88,14 +86,7 @@ def dashboard(context, folder: Path) -> None:
 
 def main() -> None:
     with tempfile.TemporaryDirectory() as tmp, sync_playwright() as pw:
-        context = pw.chromium.launch_persistent_context(
-            str(Path(tmp) / "profile"),
-            executable_path=os.environ.get("HELI2DOF_CHROMIUM", "/usr/bin/chromium"),
-            headless=True,
-            args=FLAGS,
-            viewport={"width": 1400, "height": 900},
-            bypass_csp=True,  # Playwright's waits evaluate strings
-        )
+        context = chromium.launch(pw, Path(tmp) / "profile", 1400, 900)
         explorer(context)
         context.set_default_timeout(30000)
         dashboard(context, Path(tmp))

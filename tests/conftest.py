@@ -81,60 +81,24 @@ def rng() -> np.random.Generator:
 
 # --------------------------------------------------------------------------- a real browser
 
-CHROMIUM_FLAGS = (
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-)
-"""Flags for Debian's Chromium under Playwright here (Playwright's own browser download
-does not work on this machine; ``.ci/run`` installs Debian's ``chromium`` as root)."""
-
-
-def chromium_executable() -> str | None:
-    """The system Chromium: ``$HELI2DOF_CHROMIUM``, else ``chromium`` on the PATH."""
-    import os
-    import shutil
-
-    given = os.environ.get("HELI2DOF_CHROMIUM")
-    if given:
-        return given
-    return shutil.which("chromium") or shutil.which("chromium-browser")
-
 
 @pytest.fixture(scope="session")
 def chromium(tmp_path_factory):
-    """A headless Chromium driven by Playwright (a persistent context with a fresh
-    profile); the test is skipped, saying why, where there is no browser.
+    """A headless Chromium driven by Playwright (:mod:`heli2dof.explore.chromium`, a
+    fresh profile); the test is skipped, saying why, where there is no browser."""
+    from heli2dof.explore import chromium as browser
 
-    Pages' Content-Security-Policy is bypassed: Playwright's waits evaluate strings,
-    and a test that a page loads nothing from elsewhere must see the attempt, which
-    the policy would otherwise block before any request is made.
-    """
     try:
         from playwright.sync_api import sync_playwright
     except ImportError:
         pytest.skip("Playwright for Python is not installed (pip install -e '.[test]')")
-    executable = chromium_executable()
-    if executable is None:
+    if browser.executable() is None:
         pytest.skip(
             "no Chromium on this machine: install Debian's (apt-get install chromium; "
             ".ci/run does as root) or set HELI2DOF_CHROMIUM"
         )
     with sync_playwright() as pw:
-        context = pw.chromium.launch_persistent_context(
-            str(tmp_path_factory.mktemp("chromium-profile")),
-            executable_path=executable,
-            headless=True,
-            args=list(CHROMIUM_FLAGS),
-            viewport={"width": 1400, "height": 950},
-            accept_downloads=True,
-            bypass_csp=True,
-        )
+        context = browser.launch(pw, tmp_path_factory.mktemp("chromium-profile"))
         try:
             yield context
         finally:

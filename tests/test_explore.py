@@ -348,17 +348,24 @@ def test_explore_listens_on_loopback_only_by_default():
         proc.stderr.close()
 
 
-def test_another_host_prints_a_warning():
-    proc, line = start_command("explore", "--no-browser", "--host", "0.0.0.0")
-    try:
-        assert line.startswith("explorer: http://")
-    finally:
-        proc.terminate()
-        proc.wait(10)
-        stderr = proc.stderr.read()
-        proc.stdout.close()
-        proc.stderr.close()
-    assert stderr.startswith("warning: listening on 0.0.0.0, not only on this machine")
+def test_another_host_prints_a_warning(monkeypatch, capsys):
+    """``--host 0.0.0.0`` warns (the socket is bound on loopback here: no test listens
+    beyond this machine)."""
+    import heli2dof.explore.server as server_module
+
+    bound = []
+    real_listen = server_module.listen
+    monkeypatch.setattr(
+        server_module,
+        "listen",
+        lambda host, port: bound.append(host) or real_listen("127.0.0.1", port),
+    )
+    monkeypatch.setattr(server_module.Server, "run", lambda self: self.sock.close())
+    assert main(["explore", "--no-browser", "--host", "0.0.0.0"]) == 0
+    out, err = capsys.readouterr()
+    assert bound == ["0.0.0.0"]
+    assert err.startswith("warning: listening on 0.0.0.0, not only on this machine")
+    assert out.startswith("explorer: http://127.0.0.1:")
 
 
 @pytest.mark.parametrize(
