@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
 from heli2dof.controllers.pair import ControllerPair
 from heli2dof.engine.result import SimulationResult
-from heli2dof.model.point_mass import add_point_mass
 from heli2dof.references import run_references
-from heli2dof.scenario import ControllerSpec, Scenario
+from heli2dof.scenario import ControllerSpec, Scenario, ScenarioError
 from heli2dof.sensors import sensor_arrays
 
 PLACEHOLDER = ControllerSpec(pitch="open_loop", yaw="open_loop")
@@ -20,26 +21,22 @@ PLACEHOLDER = ControllerSpec(pitch="open_loop", yaw="open_loop")
 _INDEX_TOL = 1e-6
 """A time within this many RK4 steps below a step's start counts as that step."""
 
+NEVER_STEP = 2**62
+"""The index given to a time no run reaches (a run has at most 1e16 RK4 steps)."""
+
 
 def step_index(t_s: float, step_s: float) -> int:
-    """Index of the first RK4 step that starts at or after ``t_s`` (s)."""
-    return max(0, math.ceil(t_s / step_s - _INDEX_TOL))
+    """Index of the first RK4 step that starts at or after ``t_s`` (s), at most
+    :data:`NEVER_STEP` (so that a time far beyond the run fits an int64)."""
+    steps = t_s / step_s - _INDEX_TOL
+    return max(0, math.ceil(steps)) if steps < NEVER_STEP else NEVER_STEP
 
 
 def parameter_schedule(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """True parameter vectors and the RK4 step index from which each applies.
-
-    Changes accumulate in time order: each starts from the parameters in force
-    before it, sets the listed values, then adds its point mass.
-    """
-    current = scenario.plant
-    rows, starts = [current.to_array()], [0]
-    for change in scenario.changes:
-        current = current.replace(**change.values)
-        if change.added_mass_kg:
-            current = add_point_mass(current, change.added_mass_kg, change.added_mass_arm_m)
-        rows.append(current.to_array())
-        starts.append(step_index(change.t_s, scenario.step_s))
+    """True parameter vectors (:meth:`~heli2dof.scenario.Scenario.plants_in_force`)
+    and the RK4 step index from which each applies."""
+    rows = [plant.to_array() for plant in scenario.plants_in_force()]
+    starts = [0, *(step_index(change.t_s, scenario.step_s) for change in scenario.changes)]
     return np.array(rows), np.array(starts, dtype=np.int64)
 
 
@@ -73,6 +70,13 @@ def plant_inputs(scenario: Scenario, n_samples: int | None = None) -> PlantInput
     rows, starts = parameter_schedule(scenario)
     dist = scenario.disturbances
     refs = run_references(scenario.reference_pitch, scenario.reference_yaw, n, ts)
+    for axis, values in zip(("pitch", "yaw"), refs.transpose(1, 0, 2), strict=True):
+        if not np.all(np.isfinite(values)):
+            k = int(np.argmax(~np.all(np.isfinite(values), axis=1)))
+            raise ScenarioError(
+                f"reference.{axis}: the reference or its derivatives overflow at t = "
+                f"{k * ts:g} s (amplitude_deg, period_s or prefilter_rad_s too extreme)"
+            )
     s_cfg, s_state, noise = sensor_arrays(scenario.sensor, x0, ts, n)
     return PlantInputs(
         x0=x0,
@@ -135,13 +139,28 @@ def allocate_outputs(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
     return np.empty((n, 4)), np.empty((n, 2)), np.empty((n, 2)), np.zeros((n, 2), dtype=np.bool_)
 
 
+def require_scenario(scenario: object, what: str = "simulate") -> Scenario:
+    """``scenario`` if it is a :class:`Scenario`, else a TypeError that says how to make one."""
+    if isinstance(scenario, Scenario):
+        return scenario
+    if isinstance(scenario, Mapping):
+        how = "heli2dof.parse_scenario(mapping) makes one from a TOML-shaped mapping"
+    elif isinstance(scenario, str | Path):
+        how = "heli2dof.load_scenario(path_or_name) reads one from a file or a shipped name"
+    else:
+        how = "make one with heli2dof.load_scenario(path_or_name) or heli2dof.parse_scenario"
+    raise TypeError(f"{what} takes a heli2dof.Scenario, not {type(scenario).__name__}: {how}")
+
+
 def simulate(scenario: Scenario) -> SimulationResult:
     """Simulate one scenario.
 
     Parameters
     ----------
     scenario : Scenario
-        A validated scenario (:func:`heli2dof.load_scenario`).
+        A validated scenario (:func:`heli2dof.load_scenario` from a file or a
+        shipped name, :func:`heli2dof.parse_scenario` from a mapping, or
+        ``heli2dof.Scenario(...)``).
 
     Returns
     -------
@@ -150,11 +169,14 @@ def simulate(scenario: Scenario) -> SimulationResult:
 
     Raises
     ------
+    TypeError
+        For anything but a :class:`~heli2dof.scenario.Scenario` (a dict, a name
+        or a path), saying which function makes one.
     ControllerError
         When a controller class cannot be built or fails at a sample.
     """
     from heli2dof.engine.loop import ClosedLoop  # the loop builds on this module
 
-    loop = ClosedLoop(scenario)
+    loop = ClosedLoop(require_scenario(scenario))
     loop.run()
     return loop.result()
