@@ -37,6 +37,7 @@ from heli2dof.explore.server import (
     is_loopback,
     listen,
 )
+from heli2dof.outputs import json_document
 from heli2dof.scenario import Scenario, ScenarioError, load_scenario, parse_scenario, read_toml
 
 EVERY_KIND = {
@@ -199,7 +200,7 @@ def test_run_answers_the_simulation(client):
     document = {"duration_s": 5.0, "controller": {"pitch": "lqr"}}
     body = answer(client, "/api/run", document)
     result = simulate(parse_scenario(document, "short"))
-    assert body["metrics"] == result.metrics
+    assert body["metrics"] == json.loads(json_document(result.metrics))
     table = decode(body)
     assert body["stride"] == 1 and table.shape[1] == result.t.size
     np.testing.assert_array_equal(table[SERIES.index("t_s")], result.t)

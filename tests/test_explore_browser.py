@@ -78,12 +78,14 @@ def shown_as(page, metrics: dict) -> dict[str, str]:
 
 
 def flat(metrics: dict, prefix: str = "") -> dict:
+    """Dotted name -> value of every leaf (lists by index, as the page's table does)."""
     out = {}
-    for k, v in metrics.items():
-        if isinstance(v, dict):
-            out.update(flat(v, prefix + k + "."))
+    items = metrics.items() if isinstance(metrics, dict) else enumerate(metrics)
+    for k, v in items:
+        if isinstance(v, dict | list):
+            out.update(flat(v, f"{prefix}{k}."))
         else:
-            out[prefix + k] = v
+            out[f"{prefix}{k}"] = v
     return out
 
 

@@ -14,8 +14,9 @@ back as the parser's own message, HTTP 422), simulates it with
 - ``series``: the trajectory for the plots, in degrees, at most :data:`MAX_POINTS`
   samples (every ``stride``-th), as base64 of little-endian float64, one series after
   the other in the order of :data:`SERIES`;
-- ``metrics``: :attr:`~heli2dof.engine.SimulationResult.metrics` of the full run,
-  the numbers of ``heli2dof run``'s ``metrics.json``.
+- ``metrics``: :attr:`~heli2dof.engine.SimulationResult.metrics` of the full run as
+  ``heli2dof run`` writes them into ``metrics.json``
+  (:func:`~heli2dof.outputs.json_document`: a non-finite number is null and listed).
 
 ``/api/export/toml`` answers with the document as TOML (runs unchanged with
 ``heli2dof run``), ``/api/export/csv`` with the full-resolution ``trajectory.csv``.
@@ -24,6 +25,7 @@ back as the parser's own message, HTTP 422), simulates it with
 from __future__ import annotations
 
 import base64
+import json
 import math
 import tempfile
 import time
@@ -46,6 +48,7 @@ from heli2dof.explore.document import (
     to_toml,
 )
 from heli2dof.explore.server import make_app, page
+from heli2dof.outputs import json_document
 from heli2dof.scenario import Scenario, ScenarioError, parse_scenario
 
 MAX_POINTS = 4000
@@ -97,17 +100,6 @@ def _kind(value: Any) -> str:
     if isinstance(value, list):
         return "vector"
     return "text"
-
-
-def _json_safe(value: Any) -> Any:
-    """NaN and infinities as ``null`` (JSON has neither)."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, Mapping):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_safe(v) for v in value]
-    return value
 
 
 class Explorer:
@@ -163,7 +155,7 @@ class Explorer:
             "series_names": list(SERIES),
             "points": int(table.shape[1]),
             "stride": stride,
-            "metrics": _json_safe(result.metrics),
+            "metrics": json.loads(json_document(result.metrics)),
             "simulate_ms": (t1 - t0) * 1e3,
         }
         body["server_ms"] = (time.perf_counter() - t0) * 1e3
