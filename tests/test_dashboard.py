@@ -19,7 +19,7 @@ from test_explore import LOOPBACK_HEX, listening_addresses
 from test_hil import GENTLE, PATIENT, PATIENT_HELI, read_log
 
 from heli2dof.boards.process import VirtualHeliProcess
-from heli2dof.boards.runner import LoopTiming
+from heli2dof.boards.session import LoopTiming
 from heli2dof.engine.result import CSV_COLUMNS
 from heli2dof.explore.dashboard import SENT, live_body
 from heli2dof.explore.live import LiveStatus
@@ -119,9 +119,10 @@ def test_stop_in_the_browser_sets_0_V(chromium, gentle, tmp_path):
     assert proc.returncode == 1
     lines = stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("stopped: STOP pressed on the dashboard at t = ")
-    assert lines[0].endswith("; 0 V sent; log in " + str(out))
+    assert lines[0].endswith("; 0 V sent and confirmed; log in " + str(out))
     assert (status.v_pitch_last, status.v_yaw_last) == (0.0, 0.0)
-    log = read_log(out / "trajectory.csv")
+    log, last = read_log(out / "trajectory.csv")
+    assert last[1:3] == (0.0, 0.0) and "STOP pressed on the dashboard" in last[3]
     timing = json.loads((out / "timing.json").read_text())
     assert timing["stop_reason"].startswith("STOP pressed on the dashboard")
     assert 200 < len(log) == timing["samples"] < 30000

@@ -35,7 +35,7 @@ from starlette.requests import Request
 from starlette.responses import JSONResponse, Response
 from starlette.routing import Route
 
-from heli2dof.boards.runner import LoopTiming
+from heli2dof.boards.session import LoopTiming
 from heli2dof.engine.result import CSV_COLUMNS
 from heli2dof.explore.live import END, PERIOD, ROW, START, LiveStatus
 from heli2dof.explore.server import (
