@@ -77,3 +77,29 @@ centre of mass at the pivot, no gravity, no yaw damping, a strong yaw motor."""
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(20261212)
+
+
+# --------------------------------------------------------------------------- a real browser
+
+
+@pytest.fixture(scope="session")
+def chromium(tmp_path_factory):
+    """A headless Chromium driven by Playwright (:mod:`heli2dof.explore.chromium`, a
+    fresh profile); the test is skipped, saying why, where there is no browser."""
+    from heli2dof.explore import chromium as browser
+
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        pytest.skip("Playwright for Python is not installed (pip install -e '.[test]')")
+    if browser.executable() is None:
+        pytest.skip(
+            "no Chromium on this machine: install Debian's (apt-get install chromium; "
+            ".ci/run does as root) or set HELI2DOF_CHROMIUM"
+        )
+    with sync_playwright() as pw:
+        context = browser.launch(pw, tmp_path_factory.mktemp("chromium-profile"))
+        try:
+            yield context
+        finally:
+            context.close()

@@ -24,6 +24,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "heli2dof.boards.cli",
     "heli2dof.sweeps.cli",
     "heli2dof.experiments.paper",
+    "heli2dof.explore.cli",
     "heli2dof.identify.cli",
     "heli2dof.identify.excite",
     "heli2dof.benchmark.cli",

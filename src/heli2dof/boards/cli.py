@@ -12,6 +12,8 @@ import socket
 import sys
 from pathlib import Path
 
+from heli2dof.explore.cli import add_dashboard_arguments
+
 
 def _positive(flag: str, value: float) -> float:
     from heli2dof.cli import UsageError
@@ -152,6 +154,7 @@ def _cmd_hil(args: argparse.Namespace) -> int:
     from heli2dof.boards.base import BoardError, BoardUnavailable
     from heli2dof.boards.runner import Limits, RealtimeRun, status_stream
     from heli2dof.cli import UsageError
+    from heli2dof.explore.live import start_dashboard
     from heli2dof.scenario import ScenarioError
 
     scenario = _scenario(args.scenario)
@@ -189,9 +192,11 @@ def _cmd_hil(args: argparse.Namespace) -> int:
     except BoardURLError as exc:
         raise UsageError(str(exc)) from None
     run = RealtimeRun(scenario, limits)
+    dashboard = start_dashboard(args, scenario, out) if args.dashboard else None
     _rt_priority(args.rt_priority)
     try:
-        outcome = run.run(board, out, status_stream(), args.max_foreign)
+        live = dashboard and dashboard.status
+        outcome = run.run(board, out, status_stream(), args.max_foreign, live)
     except BoardUnavailable as exc:
         raise UsageError(str(exc)) from None
     except BoardError as exc:
@@ -199,6 +204,9 @@ def _cmd_hil(args: argparse.Namespace) -> int:
         return 1
     except OSError as exc:  # the folder or the log, after the board opened (closed at 0 V)
         raise UsageError(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
+    finally:
+        if dashboard is not None:
+            dashboard.close()
     t, foreign = outcome.timing, outcome.timing["foreign_datagrams"]
     ignored = f"; {foreign} foreign datagrams ignored" if foreign else ""
     if outcome.stop_reason is not None:
@@ -290,4 +298,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "(virtual board; default: report them, never stop)",
     )
     _add_rt_priority(hil)
+    add_dashboard_arguments(hil)
     hil.set_defaults(handler=_cmd_hil)

@@ -19,8 +19,9 @@ skip samples, it catches up. The statistics are
 Safety. The run stops, with :class:`~heli2dof.boards.session.Interlock` naming the
 reason, when a measured pitch or rate leaves the limits, a value is not finite, the
 controller raises or returns a non-finite value or the wrong shape, the board fails
-or stops answering, or the rig reports more foreign datagrams than allowed; and on
-SIGHUP, SIGINT, SIGQUIT or SIGTERM. The board's life, the signals, the log and
+or stops answering, the rig reports more foreign datagrams than allowed, or the
+:class:`LiveFeed` asks (the dashboard's STOP button); and on SIGHUP, SIGINT, SIGQUIT
+or SIGTERM. The board's life, the signals, the log and
 ``timing.json`` are a :class:`~heli2dof.boards.session.BoardSession`, which ends
 every exit path at 0 V with the log and the timing written; its docstring lists the
 paths.
@@ -42,7 +43,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TextIO
+from typing import Protocol, TextIO
 
 import numpy as np
 
@@ -179,6 +180,7 @@ class RealtimeRun:
         out_dir: str | Path,
         status: TextIO | None = None,
         max_foreign: int | None = None,
+        live: LiveFeed | None = None,
     ) -> RunOutcome:
         """Open the board, run, and stop at 0 V whatever happens (:class:`BoardSession`).
 
@@ -193,6 +195,8 @@ class RealtimeRun:
             Where the live one-line status goes (``None``: nowhere).
         max_foreign : int, optional
             Stop when the board reports more foreign datagrams than this.
+        live : LiveFeed, optional
+            Gets every sample as it is logged, and may ask for a stop (the dashboard).
 
         Raises
         ------
@@ -202,18 +206,43 @@ class RealtimeRun:
         ts, n = self.scenario.sample_time_s, self.scenario.n_samples
         session = BoardSession(board, out_dir, ts, n, max_foreign)
         last_status = -math.inf
-        with session:
-            for k in range(n):
-                counts = session.read()
-                x, v, row = self._sample(k, counts)
-                session.write(v[0], v[1], row)
-                now = time.perf_counter()
-                if status is not None and now - last_status >= STATUS_S:
-                    status = _status_line(status, k * ts, x, v, session)
-                    last_status = now
+        try:
+            with session:
+                for k in range(n):
+                    if live is not None and live.stop_requested():
+                        raise Interlock(live.STOP_MESSAGE)
+                    counts = session.read()
+                    x, v, row = self._sample(k, counts)
+                    session.write(v[0], v[1], row)
+                    now = time.perf_counter()
+                    if live is not None:
+                        live.publish(k, session.timing.start[k], session.timing.end[k], row)
+                    if status is not None and now - last_status >= STATUS_S:
+                        status = _status_line(status, k * ts, x, v, session)
+                        last_status = now
+        finally:
+            if live is not None:
+                live.finish()
         if status is not None:
             _write_quietly(status, "\n")
         return session.outcome
+
+
+class LiveFeed(Protocol):
+    """Where a run publishes each sample as it goes, and from where a stop can come
+    (:class:`heli2dof.explore.live.LiveStatus`, read by the dashboard's process).
+
+    Each call is made from the loop and must take microseconds, never block.
+    """
+
+    STOP_MESSAGE: str
+    """The interlock's reason when a stop was requested."""
+
+    def publish(self, k: int, start: float, end: float, row: np.ndarray) -> None: ...
+
+    def stop_requested(self) -> bool: ...
+
+    def finish(self) -> None: ...
 
 
 def _write_quietly(stream: TextIO, text: str) -> bool:

@@ -156,6 +156,13 @@ class LoopTiming:
         self.end = np.zeros(n)
         self.n = 0
 
+    @classmethod
+    def of(cls, period_s: float, start: np.ndarray, end: np.ndarray) -> LoopTiming:
+        """The timing of samples already recorded elsewhere (starts and ends, s)."""
+        timing = cls(period_s, 0)
+        timing.start, timing.end, timing.n = start, end, len(start)
+        return timing
+
     def record(self, start: float, end: float) -> None:
         """Add one sample's start and end (s, :func:`time.perf_counter`)."""
         self.start[self.n], self.end[self.n] = start, end
