@@ -23,7 +23,9 @@ OUTPUTS_PY = Path(outputs.__file__)
 
 
 def stages(parent: Path) -> list[Path]:
-    """Staging folders (hidden, ``.NAME.stage-...``) under ``parent``."""
+    """Staging folders (hidden, ``.NAME.stage-...``) under ``parent`` (none if it is absent)."""
+    if not parent.exists():  # a command killed before it made its output's parent
+        return []
     return [p for p in parent.iterdir() if ".stage-" in p.name]
 
 
