@@ -102,6 +102,7 @@ print("stepping", flush=True)
         ("while True:\n    env.step(np.array([1.0, 1.0]))", signal.SIGTERM),
         ("while True:\n    env.step(np.array([1.0, 1.0]))", signal.SIGHUP),
         ("while True:\n    env.step(np.array([1.0, 1.0]))", signal.SIGINT),
+        ("while True:\n    env.step(np.array([1.0, 1.0]))", signal.SIGQUIT),
     ],
 )
 def test_process_exit_and_signals_leave_zero_volts(hanging, ending, sig):

@@ -351,12 +351,14 @@ def test_run_killed_at_random_moments_leaves_the_old_or_the_new_output(tmp_path:
             shutil.rmtree(out)
         shutil.copytree(tmp_path / "a", out)
         signum = rng.choice(COMMAND_SIGNALS)
-        heli_killed(
+        pid = heli_killed(
             ["run", str(tmp_path / "b.toml"), "--out", str(out)], rng.uniform(0.2, 2.5), signum
         )
         assert snapshot(out) in (old, new)
         if signum != signal.SIGKILL:
-            assert not stages(tmp_path)
+            # A stage an earlier SIGKILL left is removed by the next command that reaches
+            # its output (tested above); a command stopped during import never reaches it.
+            assert not own_stages(tmp_path, pid)
 
 
 def test_paper_killed_at_random_moments_leaves_the_old_or_the_new_output(tmp_path: Path) -> None:

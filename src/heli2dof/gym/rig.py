@@ -32,7 +32,7 @@ Safety: 0 V on every exit path we can catch. The end of an episode, any board
 error and :meth:`Rig.close` command 0 V (close confirms it where the board can,
 through the runner's own closing). Closing happens on ``env.close()``, on leaving
 ``with env:``, when the environment is garbage-collected and at interpreter exit
-(:func:`weakref.finalize`). While the board is open, SIGTERM and SIGHUP (whose
+(:func:`weakref.finalize`). While the board is open, SIGTERM, SIGHUP and SIGQUIT (whose
 default would kill the process without any of that) raise :class:`SystemExit`,
 so the same paths run; Ctrl-C raises ``KeyboardInterrupt`` as usual. What no
 process can catch (SIGKILL, a crash, power loss) is left to the board's watchdog.
@@ -52,7 +52,7 @@ import numpy as np
 
 from heli2dof.boards import BoardURLError, board_from_url
 from heli2dof.boards.base import Board, BoardError
-from heli2dof.boards.session import LoopTiming, _zero_and_close
+from heli2dof.boards.session import STOP_SIGNALS, LoopTiming, _zero_and_close
 from heli2dof.gym.episode import OptionError
 from heli2dof.scenario import Scenario
 from heli2dof.sensors import (
@@ -65,8 +65,9 @@ from heli2dof.sensors import (
     sensor_arrays,
 )
 
-_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
-"""Signals whose default action would skip the safe stop; they raise SystemExit instead."""
+_SIGNALS = tuple(s for s in STOP_SIGNALS if s != signal.SIGINT)
+"""Stop signals whose default action would skip the safe stop (SIGHUP, SIGQUIT, SIGTERM);
+they raise SystemExit instead. SIGINT keeps Python's ``KeyboardInterrupt``."""
 
 
 @dataclass(frozen=True)
