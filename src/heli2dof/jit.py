@@ -127,11 +127,12 @@ def say_if_compiling(*functions: Callable) -> None:
     """Print one line on stderr when the simulator (or ``functions``) must be compiled first.
 
     That happens once after heli2dof is installed or changed, and takes a few seconds.
+    Only the single-run kernel is checked unless a command passes the ones it will use
+    (a sweep passes the batch kernel).
     """
     from heli2dof.engine.kernel import run_samples
-    from heli2dof.sweeps.batch import run_batch
 
-    if not all(map(is_cached, (run_samples, run_batch, *functions))):
+    if not all(map(is_cached, (run_samples, *functions))):
         print(
             "compiling the simulator (once after installing or changing heli2dof; "
             "a few seconds)...",

@@ -148,7 +148,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from heli2dof.cli import UsageError
     from heli2dof.jit import say_if_compiling
     from heli2dof.outputs import staged_entries, stop_signals
-    from heli2dof.sweeps.batch import default_workers
+    from heli2dof.sweeps.batch import default_workers, run_batch
     from heli2dof.sweeps.dask_backend import DaskError
     from heli2dof.sweeps.runner import RUNS, plan_sweep, run_sweep
     from heli2dof.sweeps.spec import load_sweep
@@ -170,7 +170,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     _check_size(plan.runs, line, args.yes)
     if not args.quiet:
         print(line, file=sys.stderr)
-        say_if_compiling()
+        say_if_compiling(run_batch)
     counts = {}
     with stop_signals(), _progress(not args.quiet) as (start, advance):
 
@@ -215,6 +215,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     from heli2dof.jit import say_if_compiling
     from heli2dof.outputs import json_document, staged_output
     from heli2dof.plotting.sweeps import plot_convergence
+    from heli2dof.sweeps.batch import run_batch
     from heli2dof.sweeps.tune import history_rows, load_tune, report, summary_lines, tune
 
     spec = load_tune(args.tune)
@@ -226,7 +227,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     with staged_output(args.out) as stage:
         if not args.quiet:
             print(line, file=sys.stderr)
-            say_if_compiling()
+            say_if_compiling(run_batch)
         with _progress(not args.quiet, "tune runs") as (start, advance):
             start(spec.max_runs, 0)
             result = tune(spec, workers=args.workers, on_batch=advance)
