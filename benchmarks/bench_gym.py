@@ -95,6 +95,10 @@ def main() -> None:
     wrapped = single_step_us(made, args.blocks, 5000)
     raw = single_step_us(made.unwrapped, args.blocks, 5000)
     load1 = os.getloadavg()[0]
+
+    def verdict(rate: float) -> str:
+        return "met" if rate >= 1_000_000 else "not met"
+
     cores = os.cpu_count() or 1
     rows = []
     for what, r in (("scenario as is", fixed), ("`randomize` drawn each episode", drawn)):
@@ -128,8 +132,8 @@ def main() -> None:
         "Wall-clock rates count the time the threads waited for a core on the shared "
         "machine; the CPU rows divide by this process's CPU time (all its threads) and "
         f"multiply by the {cores} cores: what the machine does when it is not shared. "
-        "The 1,000,000 steps/s goal is met in CPU time; in wall-clock time it was not "
-        "reached on this shared machine (an unshared one was not available to measure).",
+        f"The 1,000,000 steps/s goal (median block, scenario as is) is {verdict(fixed[1])} "
+        f"in wall-clock time and {verdict(fixed[3] * cores)} in CPU time.",
         "",
     ]
     text = "\n".join(lines) + "\n"
