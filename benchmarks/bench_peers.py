@@ -41,7 +41,7 @@ from bench_core import best_of
 from scipy.integrate import solve_ivp
 
 import heli2dof
-from heli2dof.controllers.layout import CHI_PITCH, CHI_YAW
+from heli2dof.controllers.backstepping import CHI
 from heli2dof.controllers.pair import ControllerPair
 from heli2dof.model import input_torques, state_derivative
 from heli2dof.references import reference_signal
@@ -146,7 +146,7 @@ def python_control_loop(sc: Scenario) -> tuple[ct.InterconnectedSystem, np.ndarr
 
     def control_output(t, chi, x, params):
         law.reset()
-        law.state[CHI_PITCH], law.state[CHI_YAW] = chi
+        law.axis_state[0][CHI], law.axis_state[1][CHI] = chi  # both axes IBS
         return law.step(x, refs(t), v_max)[0]
 
     def control_update(t, chi, x, params):

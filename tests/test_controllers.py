@@ -14,7 +14,7 @@ import pytest
 import sympy as sp
 
 from heli2dof import parse_scenario, simulate
-from heli2dof.controllers import ControllerPair, design_gain
+from heli2dof.controllers import ControllerPair, adaptive, backstepping, design_gain
 from heli2dof.controllers.adaptive import lyapunov
 from heli2dof.controllers.lqr import augmented_model
 from heli2dof.model import input_torques, state_derivative
@@ -111,7 +111,9 @@ def test_weights_without_an_lqr_gain_are_one_line_exit_2(tmp_path, text) -> None
 def _one_step(pitch: str, yaw: str, belief: PlantParams, x, ref, chi=(0.0, 0.0)):
     spec = ControllerSpec(pitch=pitch, yaw=yaw, model_mass_kg=belief.mass_kg)
     ctrl = ControllerPair(spec, belief, 0.001)
-    ctrl.state[0], ctrl.state[1] = chi
+    for law, axis_state, value in zip((pitch, yaw), ctrl.axis_state, chi, strict=True):
+        if law in ("ibs", "aibs"):
+            axis_state[backstepping.CHI] = value
     v, _ = ctrl.step(x, ref, (1e9, 1e9))
     return spec, v
 
@@ -305,9 +307,11 @@ def test_anti_windup_freezes_the_internal_state_on_clipped_samples() -> None:
     spec = ControllerSpec(pitch="aibs", yaw="ibs")
     ctrl = ControllerPair(spec, PlantParams(), 0.05)
     x, ref = np.array([-0.7, -2.0, 0, 0]), np.array([[1.0, 0, 0], [0.0, 0, 0]])
+    memory = [(0, backstepping.CHI), (0, adaptive.MASS_HAT), (1, backstepping.CHI)]
+    before = [ctrl.axis_state[axis][i] for axis, i in memory]  # chi, m_hat; chi
     v, clipped = ctrl.step(x, ref, (24.0, 15.0))
     assert clipped[0] and v[0] == 24.0
-    np.testing.assert_array_equal(ctrl.state, ctrl.initial_state)
+    assert [ctrl.axis_state[axis][i] for axis, i in memory] == before
     spec_free = ControllerSpec(pitch="aibs", yaw="ibs", anti_windup=False)
     free = ControllerPair(spec_free, PlantParams(), 0.05)
     free.step(x, ref, (24.0, 15.0))

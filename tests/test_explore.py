@@ -6,6 +6,7 @@ The page itself is driven in a real Chromium in ``test_explore_browser.py``.
 from __future__ import annotations
 
 import base64
+import dataclasses
 import json
 import re
 import subprocess
@@ -20,6 +21,7 @@ import pytest
 
 import heli2dof.scenario as scenario_module
 from heli2dof.cli import main
+from heli2dof.controllers import laws
 from heli2dof.engine import simulate
 from heli2dof.experiments import shipped_scenarios
 from heli2dof.explore.app import SERIES, Explorer, create_app
@@ -96,6 +98,9 @@ def test_document_has_every_field_of_the_schema():
             elif isinstance(value, tuple) and value and dataclasses.is_dataclass(value[0]):
                 for entry in value:
                     leaves(entry, out)
+            elif f.name == "tables":  # the built-in laws' records
+                for entry in value.values():
+                    leaves(entry, out)
             elif f.name not in ("values", "class_name", "options"):
                 out.append(f.name.rstrip("_"))
         return out
@@ -120,14 +125,17 @@ def test_a_controller_class_has_its_own_keys():
 
 def test_choices_come_from_the_parser(monkeypatch):
     document = scenario_document(Scenario())
-    assert choices(document, "controller.pitch") == scenario_module.PITCH_LAWS
-    assert choices(document, "controller.yaw") == scenario_module.YAW_LAWS
+    assert choices(document, "controller.pitch") == laws.laws_for("pitch")
+    assert choices(document, "controller.yaw") == laws.laws_for("yaw")
     assert choices(document, "sensor.model") == scenario_module.SENSOR_MODELS
     assert choices(document, "reference.yaw.shape") == scenario_module.REFERENCE_SHAPES
     assert choices(document, "name") is None
     # a newly registered law shows in the menu without any change to the explorer
-    monkeypatch.setattr(scenario_module, "YAW_LAWS", (*scenario_module.YAW_LAWS, "new_law"))
+    registered = laws.axis_laws()
+    new_law = dataclasses.replace(registered["lqr"], name="new_law", axes=("yaw",))
+    monkeypatch.setattr(laws, "axis_laws", lambda: {**registered, "new_law": new_law})
     assert choices(document, "controller.yaw")[-1] == "new_law"
+    assert "new_law" not in choices(document, "controller.pitch")
 
 
 def test_entry_templates_make_valid_entries():
@@ -211,7 +219,7 @@ def test_run_answers_the_simulation(client):
         "key": "controller.pitch",
         "value": "lqr",
         "kind": "choice",
-        "choices": list(scenario_module.PITCH_LAWS),
+        "choices": list(laws.laws_for("pitch")),
     }
     assert kinds["sensor.seed"]["kind"] == "integer"
     assert kinds["controller.anti_windup"]["kind"] == "bool"

@@ -14,12 +14,12 @@ from hypothesis import strategies as st
 
 import heli2dof
 from heli2dof import ScenarioError, load_scenario, parse_scenario
+from heli2dof.controllers.lqr import LqrSpec
 from heli2dof.params import ParameterError, PlantParams
 from heli2dof.scenario import (
     ControllerSpec,
     Disturbance,
     InitialState,
-    LqrSpec,
     PlantChange,
     ReferenceSpec,
     Scenario,
@@ -230,7 +230,9 @@ def test_absurd_step_counts_are_refused_naming_the_cause(data, message) -> None:
         (lambda: Scenario().replace(sample_time_s=1e-5), "step_s must not be longer"),
         (
             lambda: Scenario().replace(
-                controller=dataclasses.replace(ControllerSpec(), lqr=LqrSpec(r=(1.0, 0.0)))
+                controller=ControllerSpec(
+                    tables={**ControllerSpec().tables, "lqr": LqrSpec(r=(1.0, 0.0))}
+                )
             ),
             "controller.lqr.r[1] must be positive",
         ),

@@ -42,13 +42,13 @@ def actuator_arrays(spec: ActuatorSpec, n_samples: int) -> tuple[np.ndarray, np.
     Returns
     -------
     state : ndarray, shape (N_HEADER + 2 delay_samples,)
-    noise : ndarray, shape (n_samples, 2)
+    noise : ndarray, shape (n_samples, 2), or (0, 2) without noise
         Pitch and yaw voltage noise (V), from ``numpy.random.default_rng(seed)``.
     """
     state = np.zeros(N_HEADER + 2 * spec.delay_samples)
     state[DELAY], state[TAU] = spec.delay_samples, spec.lag_s
     state[NOISY] = float(spec.noise_V > 0)
-    noise = np.zeros((n_samples, 2))
+    noise = np.zeros((0, 2))  # read only when NOISY is set
     if spec.noise_V > 0:
         noise = np.random.default_rng(spec.seed).standard_normal((n_samples, 2)) * spec.noise_V
     return state, noise

@@ -183,6 +183,16 @@ def reference_samples(
     return raw
 
 
+@compiled
+def first_non_finite(values: np.ndarray) -> int:
+    """The first row of ``values`` (shape (N, 3)) that holds a non-finite number, or -1."""
+    for k in range(values.shape[0]):
+        for j in range(values.shape[1]):
+            if not math.isfinite(values[k, j]):
+                return k
+    return -1
+
+
 def run_references(
     pitch: ReferenceSpec, yaw: ReferenceSpec, n_samples: int, ts: float
 ) -> np.ndarray:

@@ -113,46 +113,10 @@ class ReferenceSpec:
     harmonics: int = 8
 
 
-@dataclass(frozen=True)
-class BacksteppingGains:
-    """Gains of integral backstepping (1/s, 1/s, 1/s^2... as in the paper: all > 0)."""
+def _default_tables() -> dict[str, Any]:
+    from heli2dof.controllers.laws import default_tables  # the laws build on this module
 
-    c1: float = 7.8
-    c2: float = 1.9
-    lambda_: float = 3.5
-
-
-@dataclass(frozen=True)
-class AdaptationSpec:
-    """Mass-estimate update: gain (kg s^2 / m^2 per rad...), projection bounds (kg), law."""
-
-    gamma: float = 10.0
-    mass_min_kg: float = 0.5
-    mass_max_kg: float = 5.0
-    law: str = "corrected"
-
-
-ADAPTATION_LAWS = ("corrected", "paper")
-
-
-@dataclass(frozen=True)
-class LqrSpec:
-    """Diagonals of the LQR weights for ``[theta, psi, theta', psi', z_theta, z_psi]`` and ``V``."""
-
-    q: tuple[float, ...] = (200.0, 150.0, 100.0, 200.0, 50.0, 50.0)
-    r: tuple[float, ...] = (1.0, 1.0)
-
-
-@dataclass(frozen=True)
-class OpenLoopSpec:
-    """Constant voltages (V) of an ``open_loop`` axis."""
-
-    v_pitch_V: float = 0.0
-    v_yaw_V: float = 0.0
-
-
-PITCH_LAWS = ("lqr", "ibs", "aibs", "open_loop")
-YAW_LAWS = ("lqr", "ibs", "open_loop")
+    return default_tables()
 
 
 @dataclass(frozen=True)
@@ -168,6 +132,11 @@ class ControllerSpec:
     mass ``model_mass_kg`` and any parameter named in ``model`` (the
     ``[controller.model]`` table) replaced: pin the belief there to ask how a
     controller copes with a true plant that differs from it.
+
+    ``tables`` holds the records of the built-in laws' tables, by name, as each law's
+    module parses them (:mod:`heli2dof.controllers.laws`): ``backstepping`` and
+    ``backstepping_yaw`` (:class:`~heli2dof.controllers.backstepping.BacksteppingGains`),
+    ``adaptation``, ``lqr``, ``open_loop``. Each is also an attribute: ``spec.lqr.q``.
     """
 
     pitch: str = "aibs"
@@ -175,13 +144,18 @@ class ControllerSpec:
     model_mass_kg: float = 1.3872
     anti_windup: bool = True
     model: Mapping[str, float] = field(default_factory=dict)
-    backstepping: BacksteppingGains = BacksteppingGains()
-    backstepping_yaw: BacksteppingGains = BacksteppingGains()
-    adaptation: AdaptationSpec = AdaptationSpec()
-    lqr: LqrSpec = LqrSpec()
-    open_loop: OpenLoopSpec = OpenLoopSpec()
+    tables: Mapping[str, Any] = field(default_factory=_default_tables)
     class_name: str = ""
     options: Mapping[str, Any] = field(default_factory=dict)
+
+    def __getattr__(self, name: str) -> Any:
+        """A law table's record by its name: ``spec.lqr`` is ``spec.tables["lqr"]``."""
+        if name.startswith("__") or name == "tables":  # copy/pickle probe before __init__
+            raise AttributeError(name)
+        try:
+            return self.tables[name]
+        except KeyError:
+            raise AttributeError(f"ControllerSpec has no field or law table {name!r}") from None
 
     @property
     def is_class(self) -> bool:
@@ -257,7 +231,7 @@ class Scenario:
     disturbances: tuple[Disturbance, ...] = ()
     reference_pitch: ReferenceSpec = ReferenceSpec()
     reference_yaw: ReferenceSpec = ReferenceSpec()
-    controller: ControllerSpec = ControllerSpec()
+    controller: ControllerSpec = field(default_factory=ControllerSpec)
     sensor: SensorSpec = SensorSpec()
     actuator: ActuatorSpec = ActuatorSpec()
 
@@ -316,22 +290,22 @@ class Scenario:
 # --------------------------------------------------------------------------- checks
 
 
-def _positive(v: float) -> str | None:
+def positive(v: float) -> str | None:
     return None if v > 0 else "must be positive"
 
 
-def _nonnegative(v: float) -> str | None:
+def nonnegative(v: float) -> str | None:
     return None if v >= 0 else "must not be negative"
 
 
-def _fmt(value: Any) -> str:
+def fmt_value(value: Any) -> str:
     return repr(value) if isinstance(value, str) else str(value)
 
 
-def _check_number(value: Any, key: str, rule=None) -> None:
+def check_number(value: Any, key: str, rule=None) -> None:
     """Refuse anything but a finite real number that satisfies ``rule``."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ScenarioError(f"{key} must be a number (got {_fmt(value)})")
+        raise ScenarioError(f"{key} must be a number (got {fmt_value(value)})")
     if not math.isfinite(value):
         raise ScenarioError(f"{key} must be finite (got {value})")
     problem = rule(value) if rule else None
@@ -341,34 +315,36 @@ def _check_number(value: Any, key: str, rule=None) -> None:
 
 def _check_whole(value: Any, key: str, minimum: int) -> None:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ScenarioError(f"{key} must be a whole number (got {_fmt(value)})")
+        raise ScenarioError(f"{key} must be a whole number (got {fmt_value(value)})")
     if value < minimum:
         word = "positive" if minimum == 1 else "not be negative"
         raise ScenarioError(f"{key} must {'be ' if minimum == 1 else ''}{word} (got {value})")
 
 
-def _string(value: Any, key: str, choices: tuple[str, ...] | None = None) -> str:
+def check_string(value: Any, key: str, choices: tuple[str, ...] | None = None) -> str:
     if not isinstance(value, str):
-        raise ScenarioError(f"{key} must be a string (got {_fmt(value)})")
+        raise ScenarioError(f"{key} must be a string (got {fmt_value(value)})")
     if choices is not None and value not in choices:
         raise ScenarioError(f"{key} must be one of {', '.join(choices)} (got {value!r})")
     return value
 
 
-def _check_record(obj: Any, cls: type, key: str, rules: Mapping[str, Any] = {}) -> None:
+def check_record(obj: Any, cls: type, key: str, rules: Mapping[str, Any] = {}) -> None:
     """``obj`` is a ``cls`` whose float fields are finite and obey ``rules`` (file names)."""
     if not isinstance(obj, cls):
-        raise ScenarioError(f"{key} must be a {cls.__name__} (got {_fmt(obj)})")
+        raise ScenarioError(f"{key} must be a {cls.__name__} (got {fmt_value(obj)})")
     for f in dataclasses.fields(cls):
         if f.type == "float":
             name = f.name.rstrip("_")  # lambda_ is "lambda" in a file
-            _check_number(getattr(obj, f.name), f"{key}.{name}", rules.get(name))
+            check_number(getattr(obj, f.name), f"{key}.{name}", rules.get(name))
 
 
 def _check_parameters(values: Any, key: str) -> None:
     """A mapping of plant parameter names to values (``plant.change``, ``controller.model``)."""
     if not isinstance(values, Mapping):
-        raise ScenarioError(f"{key} must be a mapping of plant parameters (got {_fmt(values)})")
+        raise ScenarioError(
+            f"{key} must be a mapping of plant parameters (got {fmt_value(values)})"
+        )
     for name, value in values.items():
         if name not in PLANT_FIELDS:
             raise ScenarioError(f"unknown key {key}.{name}")
@@ -379,16 +355,18 @@ def _check_parameters(values: Any, key: str) -> None:
 
 def _check_sequence(items: Any, cls: type, key: str) -> None:
     if not isinstance(items, tuple) or not all(isinstance(i, cls) for i in items):
-        raise ScenarioError(f"{key} must be a tuple of {cls.__name__} (got {_fmt(items)})")
+        raise ScenarioError(f"{key} must be a tuple of {cls.__name__} (got {fmt_value(items)})")
 
 
 def _check_controller(ctrl: ControllerSpec, plant: PlantParams) -> None:
     """The ``[controller]`` table's values, and the rules that tie them together."""
+    from heli2dof.controllers.laws import TORQUE, axis_laws, law_tables, laws_for
+
     if not isinstance(ctrl, ControllerSpec):
-        raise ScenarioError(f"controller must be a ControllerSpec (got {_fmt(ctrl)})")
-    _string(ctrl.class_name, "controller.class")
+        raise ScenarioError(f"controller must be a ControllerSpec (got {fmt_value(ctrl)})")
+    check_string(ctrl.class_name, "controller.class")
     if not isinstance(ctrl.options, Mapping):
-        raise ScenarioError(f"controller.options must be a table (got {_fmt(ctrl.options)})")
+        raise ScenarioError(f"controller.options must be a table (got {fmt_value(ctrl.options)})")
     if ctrl.is_class:  # the class judges its own options; the law tables are unused
         if ctrl.pitch or ctrl.yaw:
             raise ScenarioError(
@@ -396,83 +374,61 @@ def _check_controller(ctrl: ControllerSpec, plant: PlantParams) -> None:
                 "(the built-in laws' keys do not apply to a controller class)"
             )
     else:
-        _string(ctrl.pitch, "controller.pitch", PITCH_LAWS)
-        _string(ctrl.yaw, "controller.yaw", YAW_LAWS)
-    _check_number(ctrl.model_mass_kg, "controller.model_mass_kg", _positive)
+        check_string(ctrl.pitch, "controller.pitch", laws_for("pitch"))
+        check_string(ctrl.yaw, "controller.yaw", laws_for("yaw"))
+    check_number(ctrl.model_mass_kg, "controller.model_mass_kg", positive)
     if not isinstance(ctrl.anti_windup, bool):
         raise ScenarioError(
-            f"controller.anti_windup must be true or false (got {_fmt(ctrl.anti_windup)})"
+            f"controller.anti_windup must be true or false (got {fmt_value(ctrl.anti_windup)})"
         )
-    gain_rules = {"c1": _positive, "c2": _positive, "lambda": _positive}
-    _check_record(ctrl.backstepping, BacksteppingGains, "controller.backstepping", gain_rules)
-    _check_record(
-        ctrl.backstepping_yaw, BacksteppingGains, "controller.backstepping.yaw", gain_rules
-    )
     if isinstance(ctrl.model, Mapping) and "mass_kg" in ctrl.model:
         raise ScenarioError("controller.model.mass_kg: set controller.model_mass_kg instead")
     _check_parameters(ctrl.model, "controller.model")
-    ad = ctrl.adaptation
-    _check_record(
-        ad,
-        AdaptationSpec,
-        "controller.adaptation",
-        {"gamma": _nonnegative, "mass_min_kg": _positive, "mass_max_kg": _positive},
-    )
-    _string(ad.law, "controller.adaptation.law", ADAPTATION_LAWS)
-    if ad.mass_min_kg >= ad.mass_max_kg:
-        raise ScenarioError("controller.adaptation.mass_min_kg must be below mass_max_kg")
-    if not isinstance(ctrl.lqr, LqrSpec):
-        raise ScenarioError(f"controller.lqr must be a LqrSpec (got {_fmt(ctrl.lqr)})")
-    for name, length, rule in (("q", 6, _nonnegative), ("r", 2, _positive)):
-        vector = getattr(ctrl.lqr, name)
-        if not isinstance(vector, tuple) or len(vector) != length:
-            raise ScenarioError(
-                f"controller.lqr.{name} must be a list of {length} numbers (got {_fmt(vector)})"
-            )
-        for i, v in enumerate(vector):
-            _check_number(v, f"controller.lqr.{name}[{i}]", rule)
-    _check_record(ctrl.open_loop, OpenLoopSpec, "controller.open_loop")
-
-    if ctrl.pitch == "aibs" and not ad.mass_min_kg <= ctrl.model_mass_kg <= ad.mass_max_kg:
-        raise ScenarioError(
-            "controller.model_mass_kg must lie within [mass_min_kg, mass_max_kg] of "
-            f"controller.adaptation for aibs (got {ctrl.model_mass_kg:g})"
-        )
+    if not isinstance(ctrl.tables, Mapping):
+        raise ScenarioError(f"controller.tables must be a mapping (got {fmt_value(ctrl.tables)})")
+    for table in law_tables().values():
+        table.check(ctrl)
+    if ctrl.is_class:
+        return
+    laws = axis_laws()
+    pitch, yaw = laws[ctrl.pitch], laws[ctrl.yaw]
+    for law in {pitch.name: pitch, yaw.name: yaw}.values():
+        if law.check is not None:
+            law.check(ctrl)
     belief = ctrl.belief(plant)
     det = belief.K_pp_Nm_V * belief.K_yy_Nm_V - belief.K_py_Nm_V * belief.K_yp_Nm_V
-    backstepping = ("ibs", "aibs")
     if (
-        ctrl.pitch in backstepping
-        and ctrl.yaw in backstepping
+        pitch.output == TORQUE
+        and yaw.output == TORQUE
         and not abs(det) > 1e-12 * (belief.K_pp_Nm_V * belief.K_yy_Nm_V)
     ):
         raise ScenarioError(
             "controller: the thrust matrix [[K_pp, K_py], [K_yp, K_yy]] of the controller's "
-            "model is singular, so backstepping on both axes cannot solve its voltages"
+            "model is singular, so torque laws on both axes cannot solve its voltages"
         )
 
 
 def _check_sensor(sensor: SensorSpec) -> None:
-    _check_record(
+    check_record(
         sensor,
         SensorSpec,
         "sensor",
         {
-            "derivative_cutoff_hz": _positive,
-            "derivative_damping": _positive,
-            "noise_pitch_deg": _nonnegative,
-            "noise_yaw_deg": _nonnegative,
+            "derivative_cutoff_hz": positive,
+            "derivative_damping": positive,
+            "noise_pitch_deg": nonnegative,
+            "noise_yaw_deg": nonnegative,
         },
     )
-    _string(sensor.model, "sensor.model", SENSOR_MODELS)
+    check_string(sensor.model, "sensor.model", SENSOR_MODELS)
     _check_whole(sensor.pitch_counts_per_rev, "sensor.pitch_counts_per_rev", 1)
     _check_whole(sensor.yaw_counts_per_rev, "sensor.yaw_counts_per_rev", 1)
     _check_whole(sensor.seed, "sensor.seed", 0)
 
 
 def _check_actuator(actuator: ActuatorSpec) -> None:
-    _check_record(actuator, ActuatorSpec, "actuator",
-                  {"lag_s": _nonnegative, "noise_V": _nonnegative})  # fmt: skip
+    check_record(actuator, ActuatorSpec, "actuator",
+                  {"lag_s": nonnegative, "noise_V": nonnegative})  # fmt: skip
     _check_whole(actuator.delay_samples, "actuator.delay_samples", 0)
     if actuator.delay_samples > MAX_DELAY_SAMPLES:
         raise ScenarioError(
@@ -485,7 +441,7 @@ def _check_actuator(actuator: ActuatorSpec) -> None:
 def _check_timing(s: Scenario) -> None:
     """Step, sample time and duration: the message names the key that is the cause."""
     for key in ("duration_s", "step_s", "sample_time_s"):
-        _check_number(getattr(s, key), key, _positive)
+        check_number(getattr(s, key), key, positive)
     if s.step_s > s.sample_time_s * (1 + 1e-9):
         raise ScenarioError(
             f"step_s must not be longer than sample_time_s "
@@ -535,36 +491,36 @@ def check_scenario(s: Scenario) -> None:
     ScenarioError
         For the first problem found.
     """
-    _string(s.name, "name")
-    _string(s.description, "description")
+    check_string(s.name, "name")
+    check_string(s.description, "description")
     _check_timing(s)
-    _check_record(s.initial, InitialState, "initial")
+    check_record(s.initial, InitialState, "initial")
     if not isinstance(s.plant, PlantParams):
-        raise ScenarioError(f"plant must be a PlantParams (got {_fmt(s.plant)})")
+        raise ScenarioError(f"plant must be a PlantParams (got {fmt_value(s.plant)})")
     _check_parameters({name: getattr(s.plant, name) for name in PLANT_FIELDS}, "plant")
     _check_sequence(s.changes, PlantChange, "plant.change")
     previous = 0.0
     for i, change in enumerate(s.changes):
         key = f"plant.change[{i}]"
-        _check_number(change.t_s, f"{key}.t_s", _nonnegative)
+        check_number(change.t_s, f"{key}.t_s", nonnegative)
         if change.t_s < previous:
             raise ScenarioError(f"{key}.t_s: changes must be in time order (got {change.t_s:g})")
         previous = change.t_s
         _check_parameters(change.values, key)
-        _check_number(change.added_mass_kg, f"{key}.added_mass_kg", _nonnegative)
-        _check_number(change.added_mass_arm_m, f"{key}.added_mass_arm_m")
+        check_number(change.added_mass_kg, f"{key}.added_mass_kg", nonnegative)
+        check_number(change.added_mass_arm_m, f"{key}.added_mass_arm_m")
     s.plants_in_force()
     _check_sequence(s.disturbances, Disturbance, "disturbance")
     for i, d in enumerate(s.disturbances):
-        _check_record(
-            d, Disturbance, f"disturbance[{i}]", {"t_s": _nonnegative, "duration_s": _positive}
+        check_record(
+            d, Disturbance, f"disturbance[{i}]", {"t_s": nonnegative, "duration_s": positive}
         )
     for axis in ("pitch", "yaw"):
         key = f"reference.{axis}"
         spec = getattr(s, f"reference_{axis}")
-        rules = {"period_s": _positive, "prefilter_rad_s": _nonnegative}
-        _check_record(spec, ReferenceSpec, key, rules)
-        _string(spec.shape, f"{key}.shape", REFERENCE_SHAPES)
+        rules = {"period_s": positive, "prefilter_rad_s": nonnegative}
+        check_record(spec, ReferenceSpec, key, rules)
+        check_string(spec.shape, f"{key}.shape", REFERENCE_SHAPES)
         if isinstance(spec.harmonics, bool) or not isinstance(spec.harmonics, numbers.Integral):
             raise ScenarioError(f"{key}.harmonics must be a whole number (got {spec.harmonics})")
         if not 1 <= spec.harmonics <= MAX_HARMONICS:
@@ -586,23 +542,23 @@ def _check_int64(value: int, key: str) -> None:
         raise ScenarioError(f"{key} is outside the 64-bit integer range of TOML")
 
 
-def _number(value: Any, key: str) -> float:
+def parse_number(value: Any, key: str) -> float:
     if isinstance(value, int) and not isinstance(value, bool):
         _check_int64(value, key)
-    _check_number(value, key)
+    check_number(value, key)
     return float(value)
 
 
 def _integer(value: Any, key: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
-        raise ScenarioError(f"{key} must be a whole number (got {_fmt(value)})")
+        raise ScenarioError(f"{key} must be a whole number (got {fmt_value(value)})")
     _check_int64(value, key)
     return value
 
 
-def _table(value: Any, key: str) -> dict[str, Any]:
+def table_of(value: Any, key: str) -> dict[str, Any]:
     if not isinstance(value, dict):
-        raise ScenarioError(f"{key} must be a table (got {_fmt(value)})")
+        raise ScenarioError(f"{key} must be a table (got {fmt_value(value)})")
     return value
 
 
@@ -612,13 +568,13 @@ def did_you_mean(word: str, choices: Iterable[str], prefix: str = "") -> str:
     return f" (did you mean {prefix}{close[0]}?)" if close else ""
 
 
-def _check_keys(table: Mapping[str, Any], allowed: set[str] | tuple[str, ...], prefix: str) -> None:
+def check_keys(table: Mapping[str, Any], allowed: set[str] | tuple[str, ...], prefix: str) -> None:
     for k in table:
         if k not in allowed:
             raise ScenarioError(f"unknown key {prefix}{k}{did_you_mean(k, allowed, prefix)}")
 
 
-def _numbers(
+def parse_numbers(
     table: Mapping[str, Any],
     cls: type,
     prefix: str,
@@ -627,8 +583,8 @@ def _numbers(
     """Build dataclass ``cls`` (all-number fields) from ``table``, with defaults."""
     renames = renames or {}
     names = {renames.get(f.name, f.name): f.name for f in dataclasses.fields(cls)}
-    _check_keys(table, set(names), prefix)
-    kwargs = {names[key]: _number(value, prefix + key) for key, value in table.items()}
+    check_keys(table, set(names), prefix)
+    kwargs = {names[key]: parse_number(value, prefix + key) for key, value in table.items()}
     try:
         return cls(**kwargs)
     except ParameterError as exc:
@@ -689,30 +645,30 @@ _TOP_KEYS = (
 
 
 def _parse_reference(table: Any, key: str) -> ReferenceSpec:
-    table = dict(_table(table, key))
+    table = dict(table_of(table, key))
     shape = table.pop("shape", "constant")
     kw = {"shape": shape}
     if "harmonics" in table:
         kw["harmonics"] = _integer(table.pop("harmonics"), f"{key}.harmonics")
-    spec = _numbers(table, ReferenceSpec, key + ".")
+    spec = parse_numbers(table, ReferenceSpec, key + ".")
     return dataclasses.replace(spec, **kw)
 
 
 def _parse_plant(table: Any) -> tuple[PlantParams, tuple[PlantChange, ...]]:
-    table = dict(_table(table, "plant"))
+    table = dict(table_of(table, "plant"))
     changes_raw = table.pop("change", [])
-    plant = _numbers(table, PlantParams, "plant.")
+    plant = parse_numbers(table, PlantParams, "plant.")
     if not isinstance(changes_raw, list):
         raise ScenarioError("plant.change must be an array of tables ([[plant.change]])")
     changes = []
     allowed = {"t_s", "added_mass_kg", "added_mass_arm_m", *PLANT_FIELDS}
     for i, entry in enumerate(changes_raw):
         prefix = f"plant.change[{i}]."
-        entry = _table(entry, prefix[:-1])
-        _check_keys(entry, allowed, prefix)
+        entry = table_of(entry, prefix[:-1])
+        check_keys(entry, allowed, prefix)
         if "t_s" not in entry:
             raise ScenarioError(f"{prefix}t_s is required")
-        numbers_ = {k: _number(v, prefix + k) for k, v in entry.items()}
+        numbers_ = {k: parse_number(v, prefix + k) for k, v in entry.items()}
         values = {k: v for k, v in numbers_.items() if k in PLANT_FIELDS}
         extra = {k: v for k, v in numbers_.items() if k not in PLANT_FIELDS}
         changes.append(PlantChange(values=values, **extra))
@@ -726,20 +682,20 @@ def _parse_disturbances(entries: Any) -> tuple[Disturbance, ...]:
     out = []
     for i, entry in enumerate(entries):
         prefix = f"disturbance[{i}]."
-        entry = _table(entry, prefix[:-1])
+        entry = table_of(entry, prefix[:-1])
         if "t_s" not in entry:
             raise ScenarioError(f"{prefix}t_s is required")
-        out.append(_numbers(entry, Disturbance, prefix))
+        out.append(parse_numbers(entry, Disturbance, prefix))
     return tuple(out)
 
 
-def _parse_vector(value: Any, key: str, length: int) -> tuple[float, ...]:
+def parse_vector(value: Any, key: str, length: int) -> tuple[float, ...]:
     if not isinstance(value, list) or len(value) != length:
-        raise ScenarioError(f"{key} must be a list of {length} numbers (got {_fmt(value)})")
-    return tuple(_number(v, f"{key}[{i}]") for i, v in enumerate(value))
+        raise ScenarioError(f"{key} must be a list of {length} numbers (got {fmt_value(value)})")
+    return tuple(parse_number(v, f"{key}[{i}]") for i, v in enumerate(value))
 
 
-_CLASS_KEYS = ("class", "options", "model", "model_mass_kg")
+CLASS_KEYS = ("class", "options", "model", "model_mass_kg")
 """The ``[controller]`` keys that go with ``class``."""
 
 
@@ -747,12 +703,12 @@ def _parse_controller_class(table: dict[str, Any], folder: Path | None) -> dict[
     from heli2dof.controllers.registry import canonical_name, resolve
 
     for key in table:
-        if key not in _CLASS_KEYS:
+        if key not in CLASS_KEYS:
             raise ScenarioError(
                 f"controller.class and controller.{key} cannot be used together "
                 "(the built-in laws' keys do not apply to a controller class)"
             )
-    name = canonical_name(_string(table["class"], "controller.class"), folder)
+    name = canonical_name(check_string(table["class"], "controller.class"), folder)
     cls = resolve(name)
     has = [m for m in ("reset", "step", "compiled_law") if callable(getattr(cls, m, None))]
     if "reset" not in has or ("step" not in has and "compiled_law" not in has):
@@ -760,17 +716,16 @@ def _parse_controller_class(table: dict[str, Any], folder: Path | None) -> dict[
             f"controller.class = {table['class']!r}: {name} needs reset() and step() "
             "(or compiled_law())"
         )
-    options = dict(_table(table.get("options", {}), "controller.options"))
+    options = dict(table_of(table.get("options", {}), "controller.options"))
     return {"class_name": name, "options": options, "pitch": "", "yaw": ""}
 
 
 def _parse_controller(table: Any, folder: Path | None = None) -> ControllerSpec:
-    table = dict(_table(table, "controller"))
-    allowed = {f.name for f in dataclasses.fields(ControllerSpec)} - {
-        "backstepping_yaw",
-        "class_name",
-    } | {"class"}
-    _check_keys(table, allowed, "controller.")
+    from heli2dof.controllers.laws import law_tables, parse_tables
+
+    table = dict(table_of(table, "controller"))
+    generic = {"pitch", "yaw", "model_mass_kg", "anti_windup", "model", "class", "options"}
+    check_keys(table, generic | set(law_tables()), "controller.")
     kw: dict[str, Any] = {}
     if "class" in table:
         kw = _parse_controller_class(table, folder)
@@ -778,42 +733,13 @@ def _parse_controller(table: Any, folder: Path | None = None) -> ControllerSpec:
         raise ScenarioError("controller.options needs controller.class")
     kw.update({k: table[k] for k in ("pitch", "yaw", "anti_windup") if k in table})
     if "model_mass_kg" in table:
-        kw["model_mass_kg"] = _number(table["model_mass_kg"], "controller.model_mass_kg")
-
-    bs = dict(_table(table.get("backstepping", {}), "controller.backstepping"))
-    yaw_bs = _table(bs.pop("yaw", {}), "controller.backstepping.yaw")
-    renames = {"lambda_": "lambda"}
-    kw["backstepping"] = _numbers(bs, BacksteppingGains, "controller.backstepping.", renames)
-    _numbers(yaw_bs, BacksteppingGains, "controller.backstepping.yaw.", renames)
-    kw["backstepping_yaw"] = _numbers(
-        {**bs, **yaw_bs}, BacksteppingGains, "controller.backstepping.yaw.", renames
-    )
-
-    model = _table(table.get("model", {}), "controller.model")
+        kw["model_mass_kg"] = parse_number(table["model_mass_kg"], "controller.model_mass_kg")
+    model = table_of(table.get("model", {}), "controller.model")
     if "mass_kg" in model:
         raise ScenarioError("controller.model.mass_kg: set controller.model_mass_kg instead")
-    _check_keys(model, set(PLANT_FIELDS) - {"mass_kg"}, "controller.model.")
-    kw["model"] = {k: _number(v, f"controller.model.{k}") for k, v in model.items()}
-
-    ad = dict(_table(table.get("adaptation", {}), "controller.adaptation"))
-    law = ad.pop("law", "corrected")
-    adaptation = _numbers(ad, AdaptationSpec, "controller.adaptation.")
-    kw["adaptation"] = dataclasses.replace(adaptation, law=law)
-
-    lq = _table(table.get("lqr", {}), "controller.lqr")
-    _check_keys(lq, ("q", "r"), "controller.lqr.")
-    kw["lqr"] = LqrSpec(
-        **{
-            k: _parse_vector(lq[k], f"controller.lqr.{k}", n)
-            for k, n in (("q", 6), ("r", 2))
-            if k in lq
-        }
-    )
-    kw["open_loop"] = _numbers(
-        _table(table.get("open_loop", {}), "controller.open_loop"),
-        OpenLoopSpec,
-        "controller.open_loop.",
-    )
+    check_keys(model, set(PLANT_FIELDS) - {"mass_kg"}, "controller.model.")
+    kw["model"] = {k: parse_number(v, f"controller.model.{k}") for k, v in model.items()}
+    kw["tables"] = parse_tables(table)
     return ControllerSpec(**kw)
 
 
@@ -821,8 +747,8 @@ _SENSOR_INTEGERS = ("pitch_counts_per_rev", "yaw_counts_per_rev", "seed")
 
 
 def _parse_sensor(table: Any) -> SensorSpec:
-    table = dict(_table(table, "sensor"))
-    _check_keys(table, {f.name for f in dataclasses.fields(SensorSpec)}, "sensor.")
+    table = dict(table_of(table, "sensor"))
+    check_keys(table, {f.name for f in dataclasses.fields(SensorSpec)}, "sensor.")
     kw: dict[str, Any] = {}
     for key, value in table.items():
         if key == "model":
@@ -830,19 +756,19 @@ def _parse_sensor(table: Any) -> SensorSpec:
         elif key in _SENSOR_INTEGERS:
             kw[key] = _integer(value, f"sensor.{key}")
         else:
-            kw[key] = _number(value, f"sensor.{key}")
+            kw[key] = parse_number(value, f"sensor.{key}")
     return SensorSpec(**kw)
 
 
 def _parse_actuator(table: Any) -> ActuatorSpec:
-    table = dict(_table(table, "actuator"))
-    _check_keys(table, {f.name for f in dataclasses.fields(ActuatorSpec)}, "actuator.")
+    table = dict(table_of(table, "actuator"))
+    check_keys(table, {f.name for f in dataclasses.fields(ActuatorSpec)}, "actuator.")
     kw: dict[str, Any] = {}
     for key, value in table.items():
         if key in ("delay_samples", "seed"):
             kw[key] = _integer(value, f"actuator.{key}")
         else:
-            kw[key] = _number(value, f"actuator.{key}")
+            kw[key] = parse_number(value, f"actuator.{key}")
     return ActuatorSpec(**kw)
 
 
@@ -869,18 +795,20 @@ def parse_scenario(
     ScenarioError
         With a message naming the first offending key.
     """
-    data = nest_dotted_keys(_table(data, "scenario"))
-    _check_keys(data, _TOP_KEYS, "")
+    data = nest_dotted_keys(table_of(data, "scenario"))
+    check_keys(data, _TOP_KEYS, "")
     kw: dict[str, Any] = {"name": data.get("name", name)}
     kw["description"] = data.get("description", "")
     for key in ("duration_s", "step_s", "sample_time_s"):
         if key in data:
-            kw[key] = _number(data[key], key)
-    kw["initial"] = _numbers(_table(data.get("initial", {}), "initial"), InitialState, "initial.")
+            kw[key] = parse_number(data[key], key)
+    kw["initial"] = parse_numbers(
+        table_of(data.get("initial", {}), "initial"), InitialState, "initial."
+    )
     kw["plant"], kw["changes"] = _parse_plant(data.get("plant", {}))
     kw["disturbances"] = _parse_disturbances(data.get("disturbance", []))
-    ref = _table(data.get("reference", {}), "reference")
-    _check_keys(ref, ("pitch", "yaw"), "reference.")
+    ref = table_of(data.get("reference", {}), "reference")
+    check_keys(ref, ("pitch", "yaw"), "reference.")
     kw["reference_pitch"] = _parse_reference(ref.get("pitch", {}), "reference.pitch")
     kw["reference_yaw"] = _parse_reference(ref.get("yaw", {}), "reference.yaw")
     folder = None if folder is None else Path(folder)

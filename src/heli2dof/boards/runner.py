@@ -154,7 +154,6 @@ class RealtimeRun:
         seg = np.searchsorted(self._starts, k * self.scenario.substeps, side="right") - 1
         p = self._rows[seg]
         ctrl = self.controller
-        mass_hat = ctrl.mass_hat
         y = np.array(x)
         y.setflags(write=False)
         try:
@@ -165,6 +164,7 @@ class RealtimeRun:
             raise Interlock(str(exc)) from None
         except Exception as exc:  # any controller failure stops the motors
             raise Interlock(f"controller raised {type(exc).__name__}: {exc}") from None
+        mass_hat = ctrl.mass_hat  # the estimate the sample used
         v = np.array([vp, vy])
         if not np.isfinite(v).all():
             raise Interlock(f"non-finite voltages ({v[0]:g}, {v[1]:g}) V")

@@ -1,12 +1,15 @@
-"""Discrete-time controllers: FF+LQR+I, integral backstepping, adaptive integral
-backstepping and open loop, combined per axis by :class:`ControllerPair`.
+"""Discrete-time controllers: the built-in per-axis laws, the controller interface for
+a user's own, and the literature baselines.
 
-``lqr.py``, ``backstepping.py`` and ``adaptive.py`` hold the laws (with the paper's
-equation numbers), ``step.py`` the compiled sample that combines the axes, and
-``layout.py`` the indices of the arrays the compiled code works on.
+The built-in laws, one module each with the paper's equation numbers: ``lqr.py``
+(FF+LQR+I), ``backstepping.py`` (integral backstepping), ``adaptive.py`` (adaptive
+integral backstepping) and ``open_loop.py``; ``laws.py`` is what a law module provides
+and where it is registered, and ``pair.py`` combines a pitch and a yaw law into the
+compiled law that the loop runs (:class:`ControllerPair`). ``interface.py`` and
+``compiled.py`` are the interface of a user's controller, ``registry.py`` finds one.
 """
 
 from heli2dof.controllers.lqr import design_gain
-from heli2dof.controllers.pair import LAWS, ControllerPair
+from heli2dof.controllers.pair import ControllerPair
 
-__all__ = ["LAWS", "ControllerPair", "design_gain"]
+__all__ = ["ControllerPair", "design_gain"]

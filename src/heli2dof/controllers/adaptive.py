@@ -19,10 +19,58 @@ has ``V' = -c_1 e_1^2 - c_2 e_2^2`` under the update ``m_hat' = +gamma e2 Phi``
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from heli2dof.controllers import backstepping as bs
+from heli2dof.controllers.laws import TORQUE, AxisLaw, LawTable
 from heli2dof.jit import compiled
+from heli2dof.model.dynamics import pitch_mass_regressor
+from heli2dof.params import MASS, PlantParams
+from heli2dof.scenario import (
+    ScenarioError,
+    check_record,
+    check_string,
+    nonnegative,
+    parse_numbers,
+    positive,
+)
 
 ADAPTATION_SIGNS: dict[str, float] = {"corrected": 1.0, "paper": -1.0}
 """Sign of the update for each ``law`` name."""
+
+ADAPTATION_LAWS = tuple(ADAPTATION_SIGNS)
+
+
+@dataclass(frozen=True)
+class AdaptationSpec:
+    """Mass-estimate update: gain (kg s^2 / m^2 per rad...), projection bounds (kg), law."""
+
+    gamma: float = 10.0
+    mass_min_kg: float = 0.5
+    mass_max_kg: float = 5.0
+    law: str = "corrected"
+
+
+def _parse(table: dict[str, Any]) -> dict[str, Any]:
+    law = table.pop("law", "corrected")
+    numbers = parse_numbers(table, AdaptationSpec, "controller.adaptation.")
+    return {"adaptation": dataclasses.replace(numbers, law=law)}
+
+
+def _check(spec: Any) -> None:
+    ad = spec.tables.get("adaptation")
+    rules = {"gamma": nonnegative, "mass_min_kg": positive, "mass_max_kg": positive}
+    check_record(ad, AdaptationSpec, "controller.adaptation", rules)
+    check_string(ad.law, "controller.adaptation.law", ADAPTATION_LAWS)
+    if ad.mass_min_kg >= ad.mass_max_kg:
+        raise ScenarioError("controller.adaptation.mass_min_kg must be below mass_max_kg")
+
+
+TABLE = LawTable("adaptation", _parse, _check, lambda: {"adaptation": AdaptationSpec()})
 
 
 @compiled(inline="always")
@@ -56,3 +104,76 @@ def lyapunov(
         + 0.5 * e2**2
         + m_tilde**2 / (2.0 * gamma * pitch_inertia_kg_m2)
     )
+
+
+# params: backstepping's [c1, c2, lambda, Ts], then the update's gain, sign and bounds (kg)
+GAMMA, SIGN, MASS_MIN, MASS_MAX = range(4, 8)
+# state: backstepping's [chi, e1], the estimate (kg), the last sample's e2 and Phi
+MASS_HAT, E2, PHI = range(2, 5)
+
+
+@compiled(inline="always")
+def step(axis, y, ref, params, state, model, signals):  # noqa: ARG001
+    """The pitch torque of eq. (18) with the estimate in the model (N m); records it."""
+    model[MASS] = state[MASS_HAT]
+    signals[0] = state[MASS_HAT]
+    e1, e2, accel = bs.errors_and_acceleration(
+        0, y, ref, params[bs.C1], params[bs.C2], params[bs.LAMBDA], state[bs.CHI]
+    )
+    state[bs.E1], state[E2] = e1, e2
+    state[PHI] = pitch_mass_regressor(y[0], y[3], accel, model)
+    return bs.axis_torque(0, accel, y, model)
+
+
+@compiled(inline="always")
+def update(axis, params, state, model):  # noqa: ARG001
+    """The projected mass update, then ``chi' = e1`` (forward Euler)."""
+    state[MASS_HAT] = mass_update(
+        state[MASS_HAT],
+        state[E2],
+        state[PHI],
+        params[GAMMA],
+        params[SIGN],
+        params[bs.TS],
+        params[MASS_MIN],
+        params[MASS_MAX],
+    )
+    state[bs.CHI] += params[bs.TS] * state[bs.E1]
+
+
+def arrays(spec: Any, belief: PlantParams, sample_time_s: float, axis: int):  # noqa: ARG001
+    """``params = [c1, c2, lambda, Ts, gamma, sign, m_min, m_max]``,
+    ``state = [chi, e1, m_hat, e2, Phi]`` with ``m_hat = model_mass_kg``."""
+    ad = spec.adaptation
+    extra = [ad.gamma, ADAPTATION_SIGNS[ad.law], ad.mass_min_kg, ad.mass_max_kg]
+    params = np.concatenate([bs.gains_array(spec, sample_time_s, 0), extra])
+    state = np.zeros(5)
+    state[MASS_HAT] = spec.model_mass_kg
+    return params, state
+
+
+def _check_law(spec: Any) -> None:
+    ad = spec.adaptation
+    if not ad.mass_min_kg <= spec.model_mass_kg <= ad.mass_max_kg:
+        raise ScenarioError(
+            "controller.model_mass_kg must lie within [mass_min_kg, mass_max_kg] of "
+            f"controller.adaptation for aibs (got {spec.model_mass_kg:g})"
+        )
+
+
+LAW = AxisLaw(
+    name="aibs",
+    label="AIBS",
+    description="adaptive integral backstepping, eqs. (17)-(21) (pitch)",
+    options="[controller.backstepping], [controller.adaptation] gamma, mass_min_kg, "
+    "mass_max_kg, law",
+    axes=("pitch",),
+    output=TORQUE,
+    n_params=8,
+    n_state=5,
+    step=step,
+    update=update,
+    arrays=arrays,
+    signal_names=("mass_hat_kg",),
+    check=_check_law,
+)

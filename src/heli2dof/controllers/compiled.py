@@ -25,15 +25,29 @@ A ``signals`` entry named ``mass_hat_kg`` fills the standard ``mass_hat_kg`` col
 the others become ``ctrl_<name>`` columns. A non-finite voltage stops the run with a
 :class:`~heli2dof.controllers.interface.ControllerError`. See ``docs/controllers.md``
 for a complete example.
+
+How the loop calls a law: every compiled law, a user's or a pair of built-in laws
+(:mod:`heli2dof.controllers.pair`), is registered under a :class:`LawKey`, a string
+that numba types as a literal. The loop is compiled once per key (and kept in the
+disk cache), with the law's functions called directly in it, so a compiled law costs
+what the same code written into the loop by hand would. A user law's key holds a hash
+of its functions' code and of the file that defines them, so an edit compiles anew.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import functools
+import hashlib
+import inspect
+import marshal
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numba import types
+from numba.extending import overload, typeof_impl
 
 from heli2dof.controllers.interface import ControllerError
 from heli2dof.jit import compiled
@@ -65,6 +79,108 @@ def nothing_applied(v_pitch_V, v_yaw_V, clipped_pitch, clipped_yaw, params, stat
     """An ``applied`` that does nothing (for a law without anti-windup)."""
 
 
+class LawKey(str):
+    """The name of a registered compiled law; numba types it as that string literal."""
+
+
+@typeof_impl.register(LawKey)
+def _typeof_law_key(value: LawKey, context: Any) -> types.StringLiteral:
+    return types.StringLiteral(str(value))
+
+
+@dataclass(frozen=True)
+class _Functions:
+    step: Any
+    applied: Any
+    checked: bool
+
+
+_FUNCTIONS: dict[str, _Functions] = {}
+
+
+def register_functions(key: str, step: Any, applied: Any, checked: bool) -> LawKey:
+    """Register a law's compiled ``step`` and ``applied`` under ``key``.
+
+    ``checked``: whether the loop stops on a non-finite voltage from ``step`` (a
+    user's law) rather than clipping it as the built-in laws' overflow is clipped.
+    """
+    _FUNCTIONS[key] = _Functions(step, applied, checked)
+    return LawKey(key)
+
+
+def _registered(key: Any) -> _Functions | None:
+    return _FUNCTIONS[key.literal_value] if isinstance(key, types.StringLiteral) else None
+
+
+def call_step(key, t_s, y, ref, params, state, signals):
+    """``step`` of the law registered under ``key`` (in compiled code, a direct call)."""
+    return _FUNCTIONS[key].step(t_s, y, ref, params, state, signals)
+
+
+def call_applied(key, v_pitch_V, v_yaw_V, clipped_pitch, clipped_yaw, params, state):
+    """``applied`` of the law registered under ``key`` (in compiled code, a direct call)."""
+    _FUNCTIONS[key].applied(v_pitch_V, v_yaw_V, clipped_pitch, clipped_yaw, params, state)
+
+
+def checks_voltages(key) -> bool:
+    """Whether the loop stops on a non-finite voltage of ``key``'s law (a constant in
+    compiled code)."""
+    return _FUNCTIONS[key].checked
+
+
+@overload(call_step, inline="always")
+def _law_step(key, t_s, y, ref, params, state, signals):  # noqa: ARG001
+    law = _registered(key)
+    if law is None:
+        return None
+    step = law.step
+
+    def impl(key, t_s, y, ref, params, state, signals):  # noqa: ARG001
+        return step(t_s, y, ref, params, state, signals)
+
+    return impl
+
+
+@overload(call_applied, inline="always")
+def _law_applied(key, v_pitch_V, v_yaw_V, clipped_pitch, clipped_yaw, params, state):  # noqa: ARG001
+    law = _registered(key)
+    if law is None:
+        return None
+    applied = law.applied
+
+    def impl(key, v_pitch_V, v_yaw_V, clipped_pitch, clipped_yaw, params, state):  # noqa: ARG001
+        applied(v_pitch_V, v_yaw_V, clipped_pitch, clipped_yaw, params, state)
+
+    return impl
+
+
+@overload(checks_voltages, inline="always")
+def _checks_voltages(key):  # noqa: ARG001
+    law = _registered(key)
+    if law is None:
+        return None
+    checked = law.checked
+
+    def impl(key):  # noqa: ARG001
+        return checked
+
+    return impl
+
+
+@functools.cache
+def code_digest(*functions: Any) -> str:
+    """A hash of the functions' code and of the files that define them."""
+    digest = hashlib.sha256()
+    for fn in functions:
+        py = getattr(fn, "py_func", fn)
+        digest.update(marshal.dumps(py.__code__))
+        try:
+            digest.update(Path(inspect.getsourcefile(py) or "").read_bytes())
+        except (TypeError, OSError):  # no file (typed in a session): never reuse
+            digest.update(str(id(py)).encode())
+    return digest.hexdigest()[:16]
+
+
 @dataclass(frozen=True)
 class CompiledLaw:
     """A compiled controller's functions and arrays (see the module docstring).
@@ -79,6 +195,8 @@ class CompiledLaw:
         The law's internal state at the start of the run (the loop works on a copy).
     signal_names : tuple of str
         Names of the entries of ``signals`` that ``step`` fills.
+    key : str
+        The key the functions are registered under (set by :meth:`checked`).
     """
 
     step: Any
@@ -86,6 +204,7 @@ class CompiledLaw:
     state: np.ndarray = field(default_factory=lambda: np.zeros(0))
     applied: Any = nothing_applied
     signal_names: tuple[str, ...] = ()
+    key: str = ""
 
     def checked(self, label: str) -> CompiledLaw:
         """This law with its arrays as the loop needs them, or a ControllerError."""
@@ -99,10 +218,54 @@ class CompiledLaw:
                     f"controller {label}: compiled_law().{name} must be compiled with "
                     f"heli2dof.controllers.compiled.{deco}"
                 )
-        return CompiledLaw(
-            step=self.step,
-            applied=self.applied,
+        py = self.step.py_func
+        key = f"law:{py.__module__}.{py.__qualname__}:{code_digest(self.step, self.applied)}"
+        return replace(
+            self,
             params=np.ascontiguousarray(self.params, dtype=np.float64).reshape(-1),
             state=np.array(self.state, dtype=np.float64).reshape(-1),
             signal_names=tuple(str(s) for s in self.signal_names),
+            key=register_functions(key, self.step, self.applied, checked=True),
         )
+
+
+@compiled(inline="always")
+def clip_voltages(
+    v_pitch_V: float, v_yaw_V: float, v_max_pitch: float, v_max_yaw: float
+) -> tuple[float, float, bool, bool]:
+    """The voltages clipped to ``±v_max`` (V), and whether each was."""
+    cp, cy = abs(v_pitch_V) > v_max_pitch, abs(v_yaw_V) > v_max_yaw
+    vp = min(max(v_pitch_V, -v_max_pitch), v_max_pitch)
+    vy = min(max(v_yaw_V, -v_max_yaw), v_max_yaw)
+    return vp, vy, cp, cy
+
+
+def _law_voltages(
+    key: Any,
+    t_s: float,
+    y: tuple[float, float, float, float],
+    ref: np.ndarray,
+    params: np.ndarray,
+    state: np.ndarray,
+    signals: np.ndarray,
+    v_max_pitch: float,
+    v_max_yaw: float,
+) -> tuple[float, float, bool, bool, bool]:
+    """One sample of ``key``'s law: ``step``, the clipping, ``applied``.
+
+    Returns the held voltages (V), whether each was clipped, and False (with the
+    raw voltages, nothing applied) when a checked law returned a non-finite voltage.
+    """
+    vp, vy = call_step(key, t_s, y, ref, params, state, signals)
+    if checks_voltages(key) and not (math.isfinite(vp) and math.isfinite(vy)):
+        return vp, vy, False, False, False
+    vp, vy, cp, cy = clip_voltages(vp, vy, v_max_pitch, v_max_yaw)
+    call_applied(key, vp, vy, cp, cy, params, state)
+    return vp, vy, cp, cy, True
+
+
+law_voltages = compiled(inline="always")(_law_voltages)
+"""One sample of a compiled law, inlined into the loop (see :func:`_law_voltages`)."""
+
+law_sample = compiled(_nrt=False)(_law_voltages)
+"""The same sample as an entry point called from Python (the real-time loop, a policy)."""

@@ -18,13 +18,64 @@ by forward Euler at the sample time.
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
 
 import numpy as np
 
+from heli2dof.controllers.laws import VOLTAGE, AxisLaw, LawTable
 from heli2dof.jit import compiled
 from heli2dof.model.linear import linearize
-from heli2dof.params import PlantParams
-from heli2dof.scenario import ScenarioError
+from heli2dof.params import K_PP, L_CM, G, PlantParams
+from heli2dof.scenario import (
+    ScenarioError,
+    check_keys,
+    check_number,
+    fmt_value,
+    nonnegative,
+    parse_vector,
+    positive,
+)
+
+
+@dataclass(frozen=True)
+class LqrSpec:
+    """Diagonals of the LQR weights for ``[theta, psi, theta', psi', z_theta, z_psi]`` and ``V``."""
+
+    q: tuple[float, ...] = (200.0, 150.0, 100.0, 200.0, 50.0, 50.0)
+    r: tuple[float, ...] = (1.0, 1.0)
+
+
+_LENGTHS = {"q": 6, "r": 2}
+
+
+def _parse(table: dict[str, Any]) -> dict[str, Any]:
+    check_keys(table, tuple(_LENGTHS), "controller.lqr.")
+    vectors = {
+        k: parse_vector(table[k], f"controller.lqr.{k}", n)
+        for k, n in _LENGTHS.items()
+        if k in table
+    }
+    return {"lqr": LqrSpec(**vectors)}
+
+
+def _check(spec: Any) -> None:
+    lqr = spec.tables.get("lqr")
+    if not isinstance(lqr, LqrSpec):
+        raise ScenarioError(f"controller.lqr must be a LqrSpec (got {fmt_value(lqr)})")
+    for name, rule in (("q", nonnegative), ("r", positive)):
+        vector, length = getattr(lqr, name), _LENGTHS[name]
+        if not isinstance(vector, tuple) or len(vector) != length:
+            raise ScenarioError(
+                f"controller.lqr.{name} must be a list of {length} numbers "
+                f"(got {fmt_value(vector)})"
+            )
+        for i, v in enumerate(vector):
+            check_number(v, f"controller.lqr.{name}[{i}]", rule)
+
+
+TABLE = LawTable("lqr", _parse, _check, lambda: {"lqr": LqrSpec()})
 
 
 def augmented_model(params: PlantParams) -> tuple[np.ndarray, np.ndarray]:
@@ -87,23 +138,60 @@ def design_gain(params: PlantParams, q: np.ndarray, r: np.ndarray) -> np.ndarray
     return gain
 
 
+@lru_cache(maxsize=256)
+def cached_gain(params: PlantParams, q: tuple[float, ...], r: tuple[float, ...]) -> np.ndarray:
+    """:func:`design_gain`, read-only and designed once per model and weights."""
+    gain = design_gain(params, np.array(q), np.array(r))
+    gain.setflags(write=False)
+    return gain
+
+
+# params: the axis's row of K, the model mass (kg) of the pitch feed-forward, Ts (s)
+GAIN, MODEL_MASS, TS = 0, 6, 7
+# state: the integrals z of both angle errors (rad s), then the last sample's errors e1 (rad)
+Z_PITCH, Z_YAW, E_PITCH, E_YAW = range(4)
+
+
 @compiled(inline="always")
-def lqr_voltage(
-    axis: int,
-    gain: np.ndarray,
-    x: tuple[float, float, float, float],
-    theta_d: float,
-    psi_d: float,
-    z_pitch: float,
-    z_yaw: float,
-) -> float:
-    """Row ``axis`` (0 pitch, 1 yaw) of ``-K xi`` (V), without the feed-forward."""
-    k = gain[axis]
-    return -(
-        k[0] * (x[0] - theta_d)
-        + k[1] * (x[2] - psi_d)
-        + k[2] * x[1]
-        + k[3] * x[3]
-        + k[4] * z_pitch
-        + k[5] * z_yaw
+def step(axis, y, ref, params, state, model, signals):  # noqa: ARG001
+    """Row ``axis`` of ``V = -K xi`` (V), plus on pitch ``m g l cos(theta_d) / K_pp``."""
+    state[E_PITCH], state[E_YAW] = ref[0, 0] - y[0], ref[1, 0] - y[2]
+    v = -(
+        params[GAIN] * (y[0] - ref[0, 0])
+        + params[GAIN + 1] * (y[2] - ref[1, 0])
+        + params[GAIN + 2] * y[1]
+        + params[GAIN + 3] * y[3]
+        + params[GAIN + 4] * state[Z_PITCH]
+        + params[GAIN + 5] * state[Z_YAW]
     )
+    if axis == 0:
+        v += params[MODEL_MASS] * model[G] * model[L_CM] * np.cos(ref[0, 0]) / model[K_PP]
+    return v
+
+
+@compiled(inline="always")
+def update(axis, params, state, model):  # noqa: ARG001
+    """Forward Euler of ``z' = x - r`` for both angles."""
+    state[Z_PITCH] -= params[TS] * state[E_PITCH]
+    state[Z_YAW] -= params[TS] * state[E_YAW]
+
+
+def arrays(spec: Any, belief: PlantParams, sample_time_s: float, axis: int):
+    """``params = [K[axis], model_mass_kg, Ts]``, ``state = [z_p, z_y, e_p, e_y] = 0``."""
+    gain = cached_gain(belief, spec.lqr.q, spec.lqr.r)
+    return np.array([*gain[axis], spec.model_mass_kg, sample_time_s]), np.zeros(4)
+
+
+LAW = AxisLaw(
+    name="lqr",
+    label="LQR",
+    description="Quanser's feed-forward + LQR + integral (either axis)",
+    options="[controller.lqr] q, r",
+    axes=("pitch", "yaw"),
+    output=VOLTAGE,
+    n_params=8,
+    n_state=4,
+    step=step,
+    update=update,
+    arrays=arrays,
+)

@@ -49,10 +49,9 @@ import numpy as np
 import scipy.linalg
 
 from heli2dof.controllers.baseline import Baseline, computed_torque
-from heli2dof.controllers.lqr import augmented_model
+from heli2dof.controllers.lqr import LqrSpec, augmented_model
 from heli2dof.jit import compiled
 from heli2dof.params import PlantParams
-from heli2dof.scenario import LqrSpec
 
 N_X, N_U = 6, 2
 ACTIVE_TOL_V = 1e-9

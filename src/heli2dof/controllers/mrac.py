@@ -43,11 +43,10 @@ import numpy as np
 import scipy.linalg
 
 from heli2dof.controllers.baseline import Baseline, computed_torque
-from heli2dof.controllers.lqr import augmented_model, design_gain
+from heli2dof.controllers.lqr import LqrSpec, augmented_model, design_gain
 from heli2dof.controllers.mpc import error_state
 from heli2dof.jit import compiled
 from heli2dof.params import V_PITCH_MAX, V_YAW_MAX
-from heli2dof.scenario import LqrSpec
 
 N_PHI = 3
 

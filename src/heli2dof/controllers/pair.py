@@ -1,31 +1,99 @@
-"""The controller object: a pitch law and a yaw law with their internal state."""
+"""The built-in controller: a pitch law and a yaw law combined into one compiled law.
+
+How the axes combine: a voltage law (LQR+I, open loop) sets its axis's voltage; a
+torque law (IBS, AIBS) sets its generalised torque, and its voltage is solved from
+``u_p = K_pp V_p + K_py V_y`` (pitch) or ``u_y = K_yp V_p + K_yy V_y`` (yaw) given the
+other axis's (unclipped) voltage; two torque laws solve the 2x2 system. The loop then
+clips the voltages to the amplifier limits. Finally each law's internal state steps
+(its ``update``), unless anti-windup is on and either voltage was clipped.
+
+Any two registered laws (:mod:`heli2dof.controllers.laws`) pair up: the pair's step
+and applied are built here, once per pairing, with the two laws' functions and the
+offsets of their arrays fixed, and registered as a compiled law
+(:func:`~heli2dof.controllers.compiled.register_functions`) that the loop runs, under a
+key that holds a hash of the two laws' code (as a user's compiled law's key does).
+
+The pair's arrays: ``params = [anti_windup, pitch params, yaw params]``,
+``state = [pitch state, yaw state, model]`` where ``model`` is the controller's
+belief as a parameter vector (:mod:`heli2dof.params`; AIBS writes its mass estimate
+into it, which a torque law on the yaw axis then uses too), and ``signals`` the pitch
+law's then the yaw law's.
+"""
 
 from __future__ import annotations
 
-from functools import lru_cache
+import functools
+import math
 
 import numpy as np
 
-from heli2dof.controllers import layout as L
-from heli2dof.controllers.adaptive import ADAPTATION_SIGNS
-from heli2dof.controllers.lqr import design_gain
-from heli2dof.controllers.step import control_step
-from heli2dof.params import PlantParams
+from heli2dof.controllers.compiled import LawKey, code_digest, law_sample, register_functions
+from heli2dof.controllers.laws import TORQUE, axis_laws
+from heli2dof.jit import compiled
+from heli2dof.params import K_PP, K_PY, K_YP, K_YY, N_PARAMS, PlantParams
 from heli2dof.scenario import ControllerSpec
 
-LAWS: dict[str, int] = {"open_loop": L.OPEN_LOOP, "lqr": L.LQR, "ibs": L.IBS, "aibs": L.AIBS}
-"""Registry of control laws: name in scenario files -> law code of the compiled step."""
+ANTI_WINDUP = 0
+"""params[0]: 1.0 to hold the laws' states while a voltage is clipped."""
 
 
-@lru_cache(maxsize=256)
-def _cached_gain(params: PlantParams, q: tuple[float, ...], r: tuple[float, ...]) -> np.ndarray:
-    gain = design_gain(params, np.array(q), np.array(r))
-    gain.setflags(write=False)
-    return gain
+@compiled(inline="always")
+def thrust_voltages(
+    torque_pitch: bool, torque_yaw: bool, a: float, b: float, model: np.ndarray
+) -> tuple[float, float]:
+    """Voltages (V) from the two laws' outputs ``a`` (pitch) and ``b`` (yaw): a voltage as
+    it is, a torque (N m) solved through the model's thrust matrix."""
+    if torque_pitch and torque_yaw:
+        det = model[K_PP] * model[K_YY] - model[K_PY] * model[K_YP]
+        return (model[K_YY] * a - model[K_PY] * b) / det, (model[K_PP] * b - model[K_YP] * a) / det
+    if torque_pitch:
+        return (a - model[K_PY] * b) / model[K_PP], b
+    if torque_yaw:
+        return a, (b - model[K_YP] * a) / model[K_YY]
+    return a, b
+
+
+@functools.cache
+def pair_key(pitch: str, yaw: str) -> LawKey:
+    """The compiled law of the built-in ``pitch`` and ``yaw`` laws, registered once."""
+    laws = axis_laws()
+    lp, ly = laws[pitch], laws[yaw]
+    step_p, update_p, step_y, update_y = lp.step, lp.update, ly.step, ly.update
+    torque_p, torque_y = lp.output == TORQUE, ly.output == TORQUE
+    p1 = 1 + lp.n_params
+    p2 = p1 + ly.n_params
+    s1 = lp.n_state
+    s2 = s1 + ly.n_state
+    s3 = s2 + N_PARAMS
+    g1 = len(lp.signal_names)
+    g2 = g1 + len(ly.signal_names)
+
+    @compiled(cache=False, inline="always")
+    def step(t_s, y, ref, params, state, signals):  # noqa: ARG001
+        model = state[s2:s3]
+        a = step_p(0, y, ref, params[1:p1], state[0:s1], model, signals[0:g1])
+        b = step_y(1, y, ref, params[p1:p2], state[s1:s2], model, signals[g1:g2])
+        return thrust_voltages(torque_p, torque_y, a, b, model)
+
+    @compiled(cache=False, inline="always")
+    def applied(v_pitch_V, v_yaw_V, clipped_pitch, clipped_yaw, params, state):  # noqa: ARG001
+        if params[ANTI_WINDUP] == 0.0 or not (clipped_pitch or clipped_yaw):
+            model = state[s2:s3]
+            update_p(0, params[1:p1], state[0:s1], model)
+            update_y(1, params[p1:p2], state[s1:s2], model)
+
+    digest = code_digest(step_p, update_p, step_y, update_y)
+    return register_functions(f"pair:{pitch}/{yaw}:{digest}", step, applied, checked=False)
+
+
+def pair_signal_names(pitch: str, yaw: str) -> tuple[str, ...]:
+    """The signals that the built-in ``pitch`` and ``yaw`` laws record, in order."""
+    laws = axis_laws()
+    return laws[pitch].signal_names + laws[yaw].signal_names
 
 
 class ControllerPair:
-    """A discrete-time controller for both axes: laws, gains, belief and internal state.
+    """The built-in controller of a scenario: its compiled law's key and arrays.
 
     Parameters
     ----------
@@ -36,52 +104,52 @@ class ControllerPair:
     sample_time_s : float
         Controller period Ts (s), the step of every forward-Euler state update.
 
-    Notes
-    -----
-    The internal state is explicit, :attr:`state` = ``[chi_pitch, chi_yaw, z_pitch,
-    z_yaw, mass_hat]`` (rad s, rad s, rad s, rad s, kg): the backstepping integrals
-    ``chi' = e1``, the LQR integrals ``z' = x - r`` and the mass estimate (held at the
-    model mass unless the pitch law is ``aibs``). All five step every sample, so
-    any axis pairing reads consistent integrals; :meth:`reset` restores the start.
+    Attributes
+    ----------
+    key : LawKey
+        The pair's compiled law (:func:`pair_key`).
+    params, state : ndarray
+        Its arrays (see the module docstring); :meth:`step` updates ``state``.
+    axis_state : (ndarray, ndarray)
+        Views of ``state``: the pitch law's and the yaw law's own (in each law's
+        module's layout, e.g. :data:`heli2dof.controllers.backstepping.CHI`).
+    signal_names : tuple of str
+        The signals the laws record (``mass_hat_kg`` for AIBS).
+    gain : ndarray, shape (2, 6), or None
+        The LQR+I gain when an axis runs LQR+I.
     """
 
     def __init__(self, spec: ControllerSpec, plant: PlantParams, sample_time_s: float) -> None:
+        laws = axis_laws()
         self.spec = spec
-        self.laws = np.array([LAWS[spec.pitch], LAWS[spec.yaw]], dtype=np.int64)
-        cfg = np.zeros(L.N_CFG)
-        bp, by, ad = spec.backstepping, spec.backstepping_yaw, spec.adaptation
-        cfg[[L.C1_PITCH, L.C2_PITCH, L.LAMBDA_PITCH]] = bp.c1, bp.c2, bp.lambda_
-        cfg[[L.C1_YAW, L.C2_YAW, L.LAMBDA_YAW]] = by.c1, by.c2, by.lambda_
-        cfg[[L.GAMMA, L.MASS_MIN, L.MASS_MAX]] = ad.gamma, ad.mass_min_kg, ad.mass_max_kg
-        cfg[L.ADAPT_SIGN] = ADAPTATION_SIGNS[ad.law]
-        cfg[L.ANTI_WINDUP] = float(spec.anti_windup)
-        cfg[L.MODEL_MASS] = spec.model_mass_kg
-        cfg[[L.V_OPEN_PITCH, L.V_OPEN_YAW]] = spec.open_loop.v_pitch_V, spec.open_loop.v_yaw_V
-        cfg[L.SAMPLE_TIME] = sample_time_s
-        self.cfg = cfg
-        model = spec.belief(plant)
-        uses_lqr = L.LQR in self.laws
-        self.gain = (
-            _cached_gain(model, spec.lqr.q, spec.lqr.r) if uses_lqr else np.zeros((2, 6))
-        ).copy()
-        self.model = model.to_array()
-        self.initial_state = np.zeros(L.N_STATE)
-        self.initial_state[L.MASS_HAT] = spec.model_mass_kg
+        self.laws = (laws[spec.pitch], laws[spec.yaw])
+        belief = spec.belief(plant)
+        (pp, ps), (yp, ys) = (
+            law.arrays(spec, belief, sample_time_s, axis) for axis, law in enumerate(self.laws)
+        )
+        self.key = pair_key(spec.pitch, spec.yaw)
+        self.params = np.concatenate([[float(spec.anti_windup)], pp, yp])
+        self.initial_state = np.concatenate([ps, ys, belief.to_array()])
         self.state = self.initial_state.copy()
+        self.axis_state = (self.state[: ps.size], self.state[ps.size : ps.size + ys.size])
+        self.signal_names = pair_signal_names(spec.pitch, spec.yaw)
+        self.signals = np.zeros(len(self.signal_names))
+        if "lqr" in (spec.pitch, spec.yaw):
+            from heli2dof.controllers.lqr import cached_gain
 
-    @property
-    def adaptive(self) -> bool:
-        """Whether the pitch law estimates the mass."""
-        return bool(self.laws[0] == L.AIBS)
+            self.gain = cached_gain(belief, spec.lqr.q, spec.lqr.r)
+        else:
+            self.gain = None
 
     def reset(self) -> None:
-        """Zero the integrals and restore the initial mass estimate."""
+        """Restore the laws' initial states."""
         self.state[:] = self.initial_state
 
     def step(
-        self, x: np.ndarray, ref: np.ndarray, v_max: tuple[float, float]
+        self, x: np.ndarray, ref: np.ndarray, v_max: tuple[float, float], t_s: float = 0.0
     ) -> tuple[np.ndarray, tuple[bool, bool]]:
-        """One sample: voltages to hold and whether each was clipped.
+        """One sample: voltages to hold and whether each was clipped (:attr:`signals`
+        then holds the sample's signals).
 
         Parameters
         ----------
@@ -91,18 +159,21 @@ class ControllerPair:
             Pitch and yaw ``(r, r', r'')``.
         v_max : (float, float)
             Amplifier limits (V).
+        t_s : float
+            The sample's time (s).
         """
         ref = np.ascontiguousarray(ref, dtype=np.float64)
         xt = (float(x[0]), float(x[1]), float(x[2]), float(x[3]))
-        vp, vy, cp, cy = control_step(
-            self.laws,
-            self.cfg,
-            self.gain,
-            self.model,
-            self.state,
-            xt,
-            ref,
-            float(v_max[0]),
-            float(v_max[1]),
-        )
+        vp, vy, cp, cy, _ = law_sample(
+            self.key, float(t_s), xt, ref, self.params, self.state, self.signals,
+            float(v_max[0]), float(v_max[1]),
+        )  # fmt: skip
         return np.array([vp, vy]), (bool(cp), bool(cy))
+
+    @property
+    def mass_hat(self) -> float:
+        """The mass estimate of the last sample (kg), NaN without one."""
+        names = self.signal_names
+        return (
+            float(self.signals[names.index("mass_hat_kg")]) if "mass_hat_kg" in names else math.nan
+        )

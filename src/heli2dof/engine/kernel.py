@@ -14,16 +14,13 @@ A non-finite state or a rate above :data:`MAX_RATE_RAD_S` stops the run.
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import Any
 
 import numpy as np
-from numba import types
 
 from heli2dof.actuator import TAU, U_PITCH, U_YAW, amplifier_output, motor_step
-from heli2dof.controllers.layout import MASS_HAT
-from heli2dof.controllers.step import control_step
+from heli2dof.controllers.compiled import law_voltages
 from heli2dof.jit import compiled
 from heli2dof.model.dynamics import input_torques, state_derivative
 from heli2dof.params import MASS, V_PITCH_MAX, V_YAW_MAX
@@ -113,8 +110,7 @@ def hold_actuated(
     """
     seg = 0
     for i in range(i0, i1):
-        while seg + 1 < param_start.size and param_start[seg + 1] <= i:
-            seg += 1
+        seg = segment(param_start, seg, i)
         p = param_rows[seg]
         m_p, m_y, u_pitch, u_yaw = motor_step(tau, u_pitch, u_yaw, v_pitch, v_yaw, h)
         tp, ty = input_torques(m_p, m_y, p)
@@ -217,11 +213,11 @@ def run_samples(
     dist_end: np.ndarray,
     dist_torque: np.ndarray,
     refs: np.ndarray,
-    laws: np.ndarray,
-    cfg: np.ndarray,
-    gain: np.ndarray,
-    model: np.ndarray,
-    cstate: np.ndarray,
+    ts: float,
+    law: Any,
+    params: np.ndarray,
+    state: np.ndarray,
+    signals: np.ndarray,
     sensor_cfg: np.ndarray,
     sensor_state: np.ndarray,
     noise: np.ndarray,
@@ -231,12 +227,14 @@ def run_samples(
     out_v: np.ndarray,
     out_mass: np.ndarray,
     out_clipped: np.ndarray,
-) -> tuple[int, int]:
+) -> tuple[int, int, int]:
     """Run the closed loop over samples ``k0 .. k1-1`` from the given state, writing rows.
 
     The steppable loop: plant, controller and sensor state go in and come back out,
     so a run can be split into any pieces (one sample at a time, say) with the same
-    result bit for bit as one call over all samples.
+    result bit for bit as one call over all samples. It is compiled once per
+    controller law ``law`` (a :class:`~heli2dof.controllers.compiled.LawKey`), whose
+    functions it calls directly.
 
     Parameters
     ----------
@@ -253,43 +251,52 @@ def run_samples(
         Disturbances active on RK4 steps ``[start, end)`` with pitch and yaw torques (N m).
     refs : ndarray, shape (N, 2, 3)
         Pitch and yaw ``(r, r', r'')`` at each sample.
-    laws, cfg, gain, model, cstate : ndarray
-        Controller arrays (:mod:`heli2dof.controllers.layout`); ``cstate`` is updated.
+    ts : float
+        The sample time (s): the law's ``step`` is called with ``t_s = k ts``.
+    law, params, state, signals
+        The compiled law's key and arrays (:mod:`heli2dof.controllers.compiled`);
+        ``state`` is updated and row ``k`` of ``signals`` (shape (N, S)) is filled at
+        sample ``k``.
     sensor_cfg, sensor_state, noise : ndarray
         Sensor arrays (:func:`heli2dof.sensors.sensor_arrays`); ``sensor_state`` is updated.
     actuator, actuator_noise : ndarray
         Actuator arrays (:func:`heli2dof.actuator.actuator_arrays`); ``actuator`` is updated.
     out_x, out_v, out_mass, out_clipped : ndarray, shapes (N, 4), (N, 2), (N, 2), (N, 2)
         Row ``k`` is written at sample ``k``: true state at ``t_k``, commanded voltages,
-        ``[mass_hat, mass_true]`` and whether each voltage was clipped.
+        ``[NaN, mass_true]`` (an estimate is a signal) and whether each voltage was clipped.
 
     Returns
     -------
-    (k_end, diverged_step)
-        One past the last sample written (``k1`` unless the state diverged), and the
-        RK4 step index (counted from 1) after which the state diverged, or -1.
+    (k_end, diverged_step, bad_sample)
+        One past the last sample written (``k1`` unless the state diverged or the law
+        failed), the RK4 step index (counted from 1) after which the state diverged,
+        or -1, and the sample at which a checked law returned a non-finite voltage
+        (the loop stops before holding it), or -1.
     """
     xt = (x[0], x[1], x[2], x[3])
     seg = 0
     for k in range(k0, k1):
-        i0 = k * substeps
-        seg = segment(param_start, seg, i0)
+        seg = segment(param_start, seg, k * substeps)
         p = param_rows[seg]
         xm = measure(sensor_cfg, sensor_state, xt, noise[k, 0], noise[k, 1], k == 0)
-        out_mass[k, 0] = cstate[MASS_HAT]
-        vp, vy, cp, cy = control_step(
-            laws, cfg, gain, model, cstate, xm, refs[k], p[V_PITCH_MAX], p[V_YAW_MAX]
+        mp, my = p[V_PITCH_MAX], p[V_YAW_MAX]
+        vp, vy, cp, cy, ok = law_voltages(
+            law, k * ts, xm, refs[k], params, state, signals[k], mp, my
         )
+        if not ok:
+            x[0], x[1], x[2], x[3] = xt
+            return k, -1, k
+        out_mass[k, 0] = math.nan
         xt, i_end, diverged = record_and_hold(
             k, xt, vp, vy, cp, cy, p[MASS], substeps, h, param_rows, param_start,
             dist_start, dist_end, dist_torque, out_x, out_v, out_mass, out_clipped,
-            p[V_PITCH_MAX], p[V_YAW_MAX], actuator, actuator_noise,
+            mp, my, actuator, actuator_noise,
         )  # fmt: skip
         if diverged:
             x[0], x[1], x[2], x[3] = xt
-            return k + 1, i_end
+            return k + 1, i_end, -1
     x[0], x[1], x[2], x[3] = xt
-    return k1, -1
+    return k1, -1, -1
 
 
 @compiled(inline="always")
@@ -354,89 +361,3 @@ def hold_sample(
     if k + 1 < noise.shape[0]:
         measure_into(k + 1, x, sensor_cfg, sensor_state, noise, y)
     return -1
-
-
-def _run_law_samples(
-    k0: int,
-    k1: int,
-    x: np.ndarray,
-    substeps: int,
-    h: float,
-    param_rows: np.ndarray,
-    param_start: np.ndarray,
-    dist_start: np.ndarray,
-    dist_end: np.ndarray,
-    dist_torque: np.ndarray,
-    refs: np.ndarray,
-    ts: float,
-    step: Any,
-    applied: Any,
-    params: np.ndarray,
-    state: np.ndarray,
-    signals: np.ndarray,
-    sensor_cfg: np.ndarray,
-    sensor_state: np.ndarray,
-    noise: np.ndarray,
-    actuator: np.ndarray,
-    actuator_noise: np.ndarray,
-    out_x: np.ndarray,
-    out_v: np.ndarray,
-    out_mass: np.ndarray,
-    out_clipped: np.ndarray,
-) -> tuple[int, int, int]:
-    """:func:`run_samples` with a compiled law (:mod:`heli2dof.controllers.compiled`).
-
-    ``step`` and ``applied`` are the law's first-class functions, ``params`` and
-    ``state`` its arrays (``state`` is updated), ``signals`` (shape (N, S)) gets row
-    ``k`` filled by ``step`` at sample ``k``, and ``ts`` is the sample time (s). The
-    voltages are clipped here to the limits of the true parameters, as for the
-    built-in laws. Returns ``(k_end, diverged_step, bad_sample)``: as
-    :func:`run_samples`, plus the sample at which ``step`` returned a non-finite
-    voltage (the loop stops before holding it), or -1.
-    """
-    xt = (x[0], x[1], x[2], x[3])
-    seg = 0
-    for k in range(k0, k1):
-        i0 = k * substeps
-        seg = segment(param_start, seg, i0)
-        p = param_rows[seg]
-        xm = measure(sensor_cfg, sensor_state, xt, noise[k, 0], noise[k, 1], k == 0)
-        vp, vy = step(k * ts, xm, refs[k], params, state, signals[k])
-        if not (math.isfinite(vp) and math.isfinite(vy)):
-            x[0], x[1], x[2], x[3] = xt
-            return k, -1, k
-        mp, my = p[V_PITCH_MAX], p[V_YAW_MAX]
-        cp, cy = abs(vp) > mp, abs(vy) > my
-        vp, vy = min(max(vp, -mp), mp), min(max(vy, -my), my)
-        applied(vp, vy, cp, cy, params, state)
-        out_mass[k, 0] = math.nan
-        xt, i_end, diverged = record_and_hold(
-            k, xt, vp, vy, cp, cy, p[MASS], substeps, h, param_rows, param_start,
-            dist_start, dist_end, dist_torque, out_x, out_v, out_mass, out_clipped,
-            mp, my, actuator, actuator_noise,
-        )  # fmt: skip
-        if diverged:
-            x[0], x[1], x[2], x[3] = xt
-            return k + 1, i_end, -1
-    x[0], x[1], x[2], x[3] = xt
-    return k1, -1, -1
-
-
-@functools.cache
-def law_loop() -> Any:
-    """:func:`_run_law_samples` compiled for its one signature (built at first use)."""
-    from heli2dof.controllers.compiled import APPLIED_SIGNATURE, STEP_SIGNATURE
-
-    f8, i8 = types.float64, types.int64
-
-    def arr(dtype: Any, ndim: int) -> Any:
-        return types.Array(dtype, ndim, "C")
-
-    signature = types.UniTuple(i8, 3)(
-        i8, i8, arr(f8, 1), i8, f8, arr(f8, 2), arr(i8, 1), arr(i8, 1), arr(i8, 1),
-        arr(f8, 2), arr(f8, 3), f8, types.FunctionType(STEP_SIGNATURE),
-        types.FunctionType(APPLIED_SIGNATURE), arr(f8, 1), arr(f8, 1), arr(f8, 2),
-        arr(f8, 1), arr(f8, 1), arr(f8, 2), arr(f8, 1), arr(f8, 2), arr(f8, 2), arr(f8, 2),
-        arr(f8, 2), arr(types.boolean, 2),
-    )  # fmt: skip
-    return compiled(signature=signature, _nrt=False)(_run_law_samples)

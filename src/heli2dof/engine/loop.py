@@ -20,17 +20,16 @@ from typing import Any
 
 import numpy as np
 
-from heli2dof.controllers.compiled import CompiledLaw
+from heli2dof.controllers.compiled import CompiledLaw, law_sample
 from heli2dof.controllers.interface import (
     ControllerContext,
     ControllerError,
     checked_signals,
     checked_voltages,
 )
-from heli2dof.controllers.layout import MASS_HAT
-from heli2dof.controllers.pair import ControllerPair
-from heli2dof.engine.kernel import hold_sample, law_loop, measure_into, run_samples
-from heli2dof.engine.result import SimulationResult
+from heli2dof.controllers.pair import ControllerPair, pair_signal_names
+from heli2dof.engine.kernel import hold_sample, measure_into, run_samples
+from heli2dof.engine.result import MASS_SIGNAL, SimulationResult
 from heli2dof.engine.simulate import allocate_outputs, kernel_inputs
 from heli2dof.params import V_PITCH_MAX, V_YAW_MAX
 from heli2dof.scenario import Scenario
@@ -149,52 +148,58 @@ class PythonSample:
 
 
 class BuiltinSample:
-    """One sample of the built-in laws outside the kernel: the kernel's own compiled step.
-
-    Same call and return as :class:`PythonSample`; :attr:`mass_hat` is the estimate the
-    sample uses (NaN when the pitch law has none).
-    """
+    """One sample of the built-in laws called from Python (:meth:`ControllerPair.step
+    <heli2dof.controllers.pair.ControllerPair.step>`, the kernel's own compiled law);
+    the same call as :class:`PythonSample`."""
 
     def __init__(self, scenario: Scenario) -> None:
         self.pair = ControllerPair(scenario.controller, scenario.plant, scenario.sample_time_s)
 
     @property
     def mass_hat(self) -> float:
-        """The mass estimate of the next sample (kg), NaN without one."""
-        return float(self.pair.state[MASS_HAT]) if self.pair.adaptive else math.nan
+        """The mass estimate of the last sample (kg), NaN without one."""
+        return self.pair.mass_hat
 
     def __call__(
         self, t_s: float, y: np.ndarray, ref: np.ndarray, v_max: tuple[float, float]
     ) -> tuple[float, float, bool, bool]:
         """Clipped voltages (V) and whether each was clipped."""
-        v, (cp, cy) = self.pair.step(y, ref, v_max)
+        v, (cp, cy) = self.pair.step(y, ref, v_max, t_s)
         return float(v[0]), float(v[1]), cp, cy
 
 
 class CompiledSample:
-    """One sample of a compiled law (:class:`~heli2dof.controllers.compiled.CompiledLaw`)
-    called from Python: its ``step``, the clipping, its ``applied``. Same call as
-    :class:`PythonSample`."""
+    """One sample of a user's :class:`~heli2dof.controllers.compiled.CompiledLaw` called
+    from Python; the same call as :class:`PythonSample`. :attr:`mass_hat` is the
+    estimate the last sample used (NaN when the law records none)."""
 
-    def __init__(self, law: CompiledLaw, label: str) -> None:
-        self.law, self.label = law, label
-        self.signals_row = np.zeros(len(law.signal_names))
-        self.mass_hat = math.nan
+    def __init__(
+        self, key: str, params: np.ndarray, state: np.ndarray, signal_names: tuple[str, ...],
+        label: str,
+    ) -> None:  # fmt: skip
+        self.key, self.params, self.state, self.label = key, params, state, label
+        self.signal_names = signal_names
+        self.signals_row = np.zeros(len(signal_names))
+        self._mass = signal_names.index(MASS_SIGNAL) if MASS_SIGNAL in signal_names else -1
+
+    @property
+    def mass_hat(self) -> float:
+        """The mass estimate of the last sample (kg), NaN without one."""
+        return float(self.signals_row[self._mass]) if self._mass >= 0 else math.nan
 
     def __call__(
         self, t_s: float, y: np.ndarray, ref: np.ndarray, v_max: tuple[float, float]
     ) -> tuple[float, float, bool, bool]:
         """Clipped voltages (V) and whether each was clipped."""
-        law = self.law
         yt = (float(y[0]), float(y[1]), float(y[2]), float(y[3]))
         ref = np.ascontiguousarray(ref, dtype=np.float64)
-        vp, vy = law.step(t_s, yt, ref, law.params, law.state, self.signals_row)
-        vp, vy = checked_voltages(self.label, t_s, (vp, vy))
-        mp, my = v_max
-        cp, cy = abs(vp) > mp, abs(vy) > my
-        vp, vy = min(max(vp, -mp), mp), min(max(vy, -my), my)
-        law.applied(vp, vy, cp, cy, law.params, law.state)
-        return vp, vy, cp, cy
+        vp, vy, cp, cy, ok = law_sample(
+            self.key, float(t_s), yt, ref, self.params, self.state, self.signals_row,
+            float(v_max[0]), float(v_max[1]),
+        )  # fmt: skip
+        if not ok:
+            checked_voltages(self.label, t_s, (vp, vy))  # raises, naming the value
+        return vp, vy, bool(cp), bool(cy)
 
 
 def compiled_law_of(controller: Any, label: str) -> CompiledLaw | None:
@@ -212,14 +217,17 @@ def compiled_law_of(controller: Any, label: str) -> CompiledLaw | None:
     return law.checked(label)
 
 
-def controller_sample(scenario: Scenario) -> BuiltinSample | PythonSample | CompiledSample:
+def controller_sample(scenario: Scenario) -> BuiltinSample | CompiledSample | PythonSample:
     """A fresh per-sample callable ``(t_s, y, ref, v_max) -> (v_p, v_y, clipped_p, clipped_y)``
     of ``scenario``'s controller, built-in or a class (what the real-time runner calls)."""
     if not scenario.controller.is_class:
         return BuiltinSample(scenario)
-    controller, label = build_controller(scenario), controller_label(scenario)
+    label = controller_label(scenario)
+    controller = build_controller(scenario)
     law = compiled_law_of(controller, label)
-    return PythonSample(controller, label) if law is None else CompiledSample(law, label)
+    if law is None:
+        return PythonSample(controller, label)
+    return CompiledSample(law.key, law.params, law.state.copy(), law.signal_names, label)
 
 
 class ClosedLoop:
@@ -238,8 +246,9 @@ class ClosedLoop:
     x : ndarray, shape (4,)
         True plant state ``(theta, theta', psi, psi')`` at ``t_k`` (rad, rad/s).
     controller_state : ndarray
-        A built-in controller's internal state (:mod:`heli2dof.controllers.layout`),
-        updated in place; for a controller class, the object itself holds its state
+        A compiled law's internal state (the built-in pair's,
+        :mod:`heli2dof.controllers.pair`, or a user's), updated in place; for a
+        controller class called from Python, the object itself holds its state
         (:attr:`controller`).
     sensor_state : ndarray, shape (4,)
         The rate filters' state (:func:`heli2dof.sensors.sensor_arrays`).
@@ -252,31 +261,34 @@ class ClosedLoop:
 
     def __init__(self, scenario: Scenario) -> None:
         self.scenario = scenario
-        self.inputs = kernel_inputs(scenario)
-        self.outputs = allocate_outputs(scenario.n_samples)
-        self.x = self.inputs.x0.copy()
-        self.controller_state = self.inputs.cstate
-        self.sensor_state = self.inputs.sensor_state
         self.k = 0
         self.diverged_step = -1
         self.controller = None
         self._sample: PythonSample | None = None
-        self._law: CompiledLaw | None = None
+        law = None
         if scenario.controller.is_class:
             label = controller_label(scenario)
             self.controller = build_controller(scenario)
-            self._law = compiled_law_of(self.controller, label)
-        if self._law is not None:
-            self.controller_state = self._law.state
-            n_signals = len(self._law.signal_names)
-            self._law_signals = np.zeros((scenario.n_samples, n_signals))
-        elif self.controller is not None:
+            law = compiled_law_of(self.controller, label)
+        self.inputs = kernel_inputs(scenario, law)
+        self.outputs = allocate_outputs(scenario.n_samples)
+        self.x = self.inputs.x0.copy()
+        self.controller_state = self.inputs.state
+        self.sensor_state = self.inputs.sensor_state
+        if self.controller is not None and law is None:
+            self._signal_names: tuple[str, ...] = ()
             self._sample = PythonSample(self.controller, label)
             self._vmax = voltage_limits(scenario, self.inputs.param_rows, self.inputs.param_start)
             self.inputs.refs.setflags(write=False)
             self._y = np.empty(4)
             inp = self.inputs
             measure_into(0, self.x, inp.sensor_cfg, inp.sensor_state, inp.noise, self._y)
+        elif law is not None:
+            self._signal_names = law.signal_names
+        else:
+            self._signal_names = pair_signal_names(
+                scenario.controller.pitch, scenario.controller.yaw
+            )
 
     @property
     def done(self) -> bool:
@@ -295,33 +307,19 @@ class ClosedLoop:
         k_end = n if k_end is None else min(int(k_end), n)
         if self.done or k_end <= self.k:
             return self.diverged_step >= 0
-        if self._law is not None:
-            self._run_law(k_end)
-        elif self._sample is None:
-            inp = self.inputs
-            self.k, self.diverged_step = run_samples(
-                self.k, k_end, self.x, inp.substeps, inp.h, inp.param_rows, inp.param_start,
-                inp.dist_start, inp.dist_end, inp.dist_torque, inp.refs, inp.laws, inp.cfg,
-                inp.gain, inp.model, inp.cstate, inp.sensor_cfg, inp.sensor_state, inp.noise,
-                inp.actuator, inp.actuator_noise, *self.outputs,
-            )  # fmt: skip
-        else:
+        if self._sample is not None:
             self._run_python(k_end)
-        return self.diverged_step >= 0
-
-    def _run_law(self, k_end: int) -> None:
-        inp, law, ts = self.inputs, self._law, self.scenario.sample_time_s
-        self.k, self.diverged_step, bad = law_loop()(
-            self.k, k_end, self.x, inp.substeps, inp.h, inp.param_rows, inp.param_start,
-            inp.dist_start, inp.dist_end, inp.dist_torque, inp.refs, ts, law.step, law.applied,
-            law.params, law.state, self._law_signals, inp.sensor_cfg, inp.sensor_state,
-            inp.noise, inp.actuator, inp.actuator_noise, *self.outputs,
-        )  # fmt: skip
+            return self.diverged_step >= 0
+        inp = self.inputs
+        self.k, self.diverged_step, bad = run_samples(
+            self.k, k_end, self.x, *inp[1:], *self.outputs
+        )
         if bad >= 0:
             raise ControllerError(
-                f"controller {controller_label(self.scenario)}: step at t = {bad * ts:.6g} s "
-                "returned non-finite voltages"
+                f"controller {controller_label(self.scenario)}: step at t = "
+                f"{bad * inp.ts:.6g} s returned non-finite voltages"
             )
+        return self.diverged_step >= 0
 
     def _run_python(self, k_end: int) -> None:
         inp, sample, y, vmax = self.inputs, self._sample, self._y, self._vmax
@@ -343,11 +341,11 @@ class ClosedLoop:
 
     def result(self) -> SimulationResult:
         """The record of the samples run so far."""
-        if self._law is not None:
-            table = self._law_signals[: self.k]
-            signals = {n: table[:, j] for j, n in enumerate(self._law.signal_names)}
+        if self._sample is not None:
+            signals = self._sample.signals(self.k)
         else:
-            signals = {} if self._sample is None else self._sample.signals(self.k)
+            table = self.inputs.signals[: self.k]
+            signals = {n: table[:, j] for j, n in enumerate(self._signal_names)}
         return SimulationResult.from_kernel(
             self.scenario, self.inputs.refs, self.outputs, self.k, self.diverged_step, signals
         )

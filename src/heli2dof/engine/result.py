@@ -97,9 +97,7 @@ class SimulationResult:
         """Wrap the kernel's output arrays (the first ``n_rows`` samples)."""
         x, v, mass, clipped = (a[:n_rows] for a in outputs)
         signals = dict(signals or {})
-        mass_hat = mass[:, 0] if scenario.controller.pitch == "aibs" else np.full(n_rows, np.nan)
-        if MASS_SIGNAL in signals:  # a controller class's own estimate
-            mass_hat = signals.pop(MASS_SIGNAL)
+        mass_hat = signals.pop(MASS_SIGNAL, mass[:, 0])  # the law's estimate, else NaN
         return cls(
             scenario=scenario,
             t=_frozen(np.arange(n_rows) * scenario.sample_time_s),

@@ -10,9 +10,10 @@ from typing import NamedTuple
 import numpy as np
 
 from heli2dof.actuator import actuator_arrays
+from heli2dof.controllers.compiled import CompiledLaw
 from heli2dof.controllers.pair import ControllerPair
 from heli2dof.engine.result import SimulationResult
-from heli2dof.references import run_references
+from heli2dof.references import first_non_finite, run_references
 from heli2dof.scenario import ControllerSpec, Scenario, ScenarioError
 from heli2dof.sensors import sensor_arrays
 
@@ -74,11 +75,11 @@ def plant_inputs(scenario: Scenario, n_samples: int | None = None) -> PlantInput
     rows, starts = parameter_schedule(scenario)
     dist = scenario.disturbances
     refs = run_references(scenario.reference_pitch, scenario.reference_yaw, n, ts)
-    for axis, values in zip(("pitch", "yaw"), refs.transpose(1, 0, 2), strict=True):
-        if not np.all(np.isfinite(values)):
-            k = int(np.argmax(~np.all(np.isfinite(values), axis=1)))
+    for axis, name in enumerate(("pitch", "yaw")):
+        k = first_non_finite(refs[:, axis])
+        if k >= 0:
             raise ScenarioError(
-                f"reference.{axis}: the reference or its derivatives overflow at t = "
+                f"reference.{name}: the reference or its derivatives overflow at t = "
                 f"{k * ts:g} s (amplitude_deg, period_s or prefilter_rad_s too extreme)"
             )
     s_cfg, s_state, noise = sensor_arrays(scenario.sensor, x0, ts, n)
@@ -114,11 +115,11 @@ class KernelInputs(NamedTuple):
     dist_end: np.ndarray
     dist_torque: np.ndarray
     refs: np.ndarray
-    laws: np.ndarray
-    cfg: np.ndarray
-    gain: np.ndarray
-    model: np.ndarray
-    cstate: np.ndarray
+    ts: float
+    law: str
+    params: np.ndarray
+    state: np.ndarray
+    signals: np.ndarray
     sensor_cfg: np.ndarray
     sensor_state: np.ndarray
     noise: np.ndarray
@@ -126,20 +127,27 @@ class KernelInputs(NamedTuple):
     actuator_noise: np.ndarray
 
 
-def kernel_inputs(scenario: Scenario) -> KernelInputs:
-    """Build fresh kernel arrays for one run of ``scenario``."""
+def kernel_inputs(scenario: Scenario, law: CompiledLaw | None = None) -> KernelInputs:
+    """Build fresh kernel arrays for one run of ``scenario``.
+
+    The controller is ``law`` (a checked :class:`CompiledLaw`, its arrays copied) when
+    given, else the scenario's built-in laws (:class:`ControllerPair`). A controller
+    class that runs from Python gets a placeholder (open loop) that no sample reads.
+    """
     plant = plant_inputs(scenario)
-    # a controller class runs outside the compiled laws: their arrays are then a
-    # placeholder (open loop) that no sample reads
-    spec = PLACEHOLDER if scenario.controller.is_class else scenario.controller
-    ctrl = ControllerPair(spec, scenario.plant, scenario.sample_time_s)
+    if law is None:
+        spec = PLACEHOLDER if scenario.controller.is_class else scenario.controller
+        pair = ControllerPair(spec, scenario.plant, scenario.sample_time_s)
+        key, params, state, names = pair.key, pair.params, pair.state, pair.signal_names
+    else:
+        key, params, state, names = law.key, law.params, law.state.copy(), law.signal_names
     return KernelInputs(
         **plant._asdict(),
-        laws=ctrl.laws,
-        cfg=ctrl.cfg,
-        gain=ctrl.gain,
-        model=ctrl.model,
-        cstate=ctrl.state,
+        ts=scenario.sample_time_s,
+        law=key,
+        params=params,
+        state=state,
+        signals=np.zeros((plant.refs.shape[0], len(names))),
     )
 
 

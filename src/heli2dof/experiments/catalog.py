@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from heli2dof.controllers.laws import axis_laws
 from heli2dof.scenario import ControllerSpec, ReferenceSpec, Scenario
 
 
@@ -151,9 +152,6 @@ PAPER_FIGURES: tuple[PaperFigure, ...] = (
 )
 """The figures of Section V in the paper's order."""
 
-LAW_NAMES = {"aibs": "AIBS", "ibs": "IBS", "lqr": "LQR", "open_loop": "open loop"}
-"""Short names of the control laws."""
-
 
 def _reference_text(spec: ReferenceSpec) -> str:
     if spec.shape == "constant":
@@ -195,9 +193,10 @@ def describe_scenario(scenario: Scenario) -> str:
 
 def controller_label(spec: ControllerSpec) -> str:
     """A run's controller as a figure legend says it, e.g. ``AIBS pitch + LQR yaw``."""
+    laws = axis_laws()
     if spec.pitch == spec.yaw:
-        return f"{LAW_NAMES[spec.pitch]} both axes"
-    return f"{LAW_NAMES[spec.pitch]} pitch + {LAW_NAMES[spec.yaw]} yaw"
+        return f"{laws[spec.pitch].label} both axes"
+    return f"{laws[spec.pitch].label} pitch + {laws[spec.yaw].label} yaw"
 
 
 @dataclass(frozen=True)

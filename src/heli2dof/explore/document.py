@@ -30,8 +30,12 @@ from typing import Any
 
 import tomli_w
 
-from heli2dof.scenario import _CLASS_KEYS as CLASS_KEYS  # the keys that go with class
-from heli2dof.scenario import Scenario, ScenarioError, parse_scenario
+from heli2dof.scenario import (
+    CLASS_KEYS,  # the keys that go with class
+    Scenario,
+    ScenarioError,
+    parse_scenario,
+)
 
 FILE_NAMES: Mapping[str, str] = {
     "reference_pitch": "reference.pitch",
@@ -43,8 +47,9 @@ FILE_NAMES: Mapping[str, str] = {
 }
 """Fields whose key in the file is another (dotted, relative to the field's table)."""
 
-MERGED_FIELDS = ("values",)
-"""Mapping fields whose items sit directly in their table (a plant change's new values)."""
+MERGED_FIELDS = ("values", "tables")
+"""Mapping fields whose items sit directly in their table (a plant change's new values,
+the built-in laws' tables of a controller)."""
 
 _PROBE = "\x00"
 """A string no schema accepts; its error message lists the accepted ones."""
@@ -84,7 +89,8 @@ def _table(obj: Any) -> dict[str, Any]:
         if value is None:
             continue
         if f.name in MERGED_FIELDS and isinstance(value, dict):
-            out.update(value)
+            for key, item in value.items():
+                _put(out, _key(key), item)
         else:
             _put(out, _key(f.name), value)
     return out

@@ -19,8 +19,11 @@ import numba
 import numpy as np
 from numba import prange
 
+from heli2dof.controllers.compiled import CompiledLaw
 from heli2dof.controllers.interface import ControllerError
+from heli2dof.controllers.pair import pair_signal_names
 from heli2dof.engine.kernel import run_samples
+from heli2dof.engine.loop import build_controller, compiled_law_of, controller_label
 from heli2dof.engine.result import SimulationResult
 from heli2dof.engine.simulate import (
     KernelInputs,
@@ -50,11 +53,11 @@ def run_batch(
     dist_end: np.ndarray,
     dist_torque: np.ndarray,
     refs: np.ndarray,
-    laws: np.ndarray,
-    cfg: np.ndarray,
-    gain: np.ndarray,
-    model: np.ndarray,
-    cstate: np.ndarray,
+    ts: np.ndarray,
+    law: Any,
+    params: np.ndarray,
+    state: np.ndarray,
+    signals: np.ndarray,
     sensor_cfg: np.ndarray,
     sensor_state: np.ndarray,
     noise: np.ndarray,
@@ -70,14 +73,15 @@ def run_batch(
 
     Every argument after ``n_dist`` is that of
     :func:`~heli2dof.engine.kernel.run_samples` (from sample 0; ``x0`` is overwritten)
-    with a leading run axis of
-    length ``B`` (arrays padded to the longest run). ``n_samples``, ``n_params``
-    and ``n_dist`` (shape (B,)) give each run's true lengths; ``out_status``
-    (shape (B, 2), int64) receives each run's ``(n_rows, diverged_step)``.
+    with a leading run axis of length ``B`` (arrays padded to the longest run), but
+    ``law``: the runs share one compiled law (the loop is compiled for it).
+    ``n_samples``, ``n_params`` and ``n_dist`` (shape (B,)) give each run's true
+    lengths; ``out_status`` (shape (B, 3), int64) receives each run's ``(n_rows,
+    diverged_step, bad_sample)``.
     """
     for b in prange(n_samples.size):
         n, s, d = n_samples[b], n_params[b], n_dist[b]
-        out_status[b, 0], out_status[b, 1] = run_samples(
+        out_status[b, 0], out_status[b, 1], out_status[b, 2] = run_samples(
             0,
             n,
             x0[b],
@@ -89,11 +93,11 @@ def run_batch(
             dist_end[b, :d],
             dist_torque[b, :d],
             refs[b, :n],
-            laws[b],
-            cfg[b],
-            gain[b],
-            model[b],
-            cstate[b],
+            ts[b],
+            law,
+            params[b],
+            state[b],
+            signals[b, :n],
             sensor_cfg[b],
             sensor_state[b],
             noise[b, :n],
@@ -126,6 +130,8 @@ def _stack_inputs(inputs: Sequence[KernelInputs]) -> list[np.ndarray]:
     padded = {
         "substeps": np.array(field["substeps"], dtype=np.int64),
         "h": np.array(field["h"], dtype=np.float64),
+        "ts": np.array(field["ts"], dtype=np.float64),
+        "law": field["law"][0],
         "param_start": _stack(field["param_start"], _NEVER),
         "dist_torque": _stack([a.reshape(-1, 2) for a in field["dist_torque"]]),
     }
@@ -176,53 +182,95 @@ def simulate_many(
         )
     scenarios = [require_scenario(s, "simulate_many") for s in scenarios]
     results: list[Any] = [None] * len(scenarios)
-    compiled = []
+    n_threads = min(workers or default_workers(), numba.config.NUMBA_NUM_THREADS)
+    laws: dict[int, CompiledLaw | None] = {}
+    serial = []
     for i, s in enumerate(scenarios):
-        if s.controller.is_class:
-            try:
-                results[i] = simulate(s)
-            except ControllerError as exc:
-                if not keep_errors:
-                    raise
-                results[i] = exc
-        else:
-            compiled.append(i)
-    n_threads = min(workers or default_workers(), numba.config.NUMBA_NUM_THREADS, len(compiled))
-    if n_threads <= 1:
-        for i in compiled:
+        try:
+            law = _compiled_law(s) if n_threads > 1 else None
+        except ControllerError as exc:
+            if not keep_errors:
+                raise
+            results[i] = exc
+            continue
+        if n_threads > 1 and (law is not None or not s.controller.is_class):
+            laws[i] = law
+        else:  # one thread, or a controller class called from Python
+            serial.append(i)
+    if len(laws) <= 1:
+        serial = sorted(serial + list(laws))
+        laws = {}
+    for i in serial:
+        try:
             results[i] = simulate(scenarios[i])
+        except ControllerError as exc:
+            if not keep_errors:
+                raise
+            results[i] = exc
+    if not laws:
         return results
-    inputs = {i: kernel_inputs(scenarios[i]) for i in compiled}
-    by_length: dict[int, list[int]] = {}
+    inputs = {i: kernel_inputs(scenarios[i], law) for i, law in laws.items()}
+    groups: dict[tuple, list[int]] = {}
     for i, inp in inputs.items():
-        by_length.setdefault(inp.refs.shape[0], []).append(i)
+        shape = (inp.law, inp.refs.shape[0], inp.params.size, inp.state.size)
+        groups.setdefault(shape, []).append(i)
     previous = numba.get_num_threads()
-    numba.set_num_threads(n_threads)
+    numba.set_num_threads(min(n_threads, len(inputs)))
     try:
-        for group in by_length.values():
+        for group in groups.values():
             batch = _run_group([inputs[i] for i in group])
-            for i, (outputs, n_rows, div_step) in zip(group, batch, strict=True):
+            for i, (outputs, signals, n_rows, div_step, bad) in zip(group, batch, strict=True):
+                s = scenarios[i]
+                if bad >= 0:
+                    exc = ControllerError(
+                        f"controller {controller_label(s)}: step at t = "
+                        f"{bad * s.sample_time_s:.6g} s returned non-finite voltages"
+                    )
+                    if not keep_errors:
+                        raise exc
+                    results[i] = exc
+                    continue
+                law = laws[i]
+                names = law.signal_names if law is not None else _pair_signals(s)
+                table = signals[:n_rows]
                 results[i] = SimulationResult.from_kernel(
-                    scenarios[i], inputs[i].refs, outputs, n_rows, div_step
-                )
+                    s, inputs[i].refs, outputs, n_rows, div_step,
+                    {name: table[:, j] for j, name in enumerate(names)},
+                )  # fmt: skip
     finally:
         numba.set_num_threads(previous)
     return results
 
 
-def _run_group(inputs: Sequence[KernelInputs]) -> list[tuple[tuple[np.ndarray, ...], int, int]]:
-    """Run kernel inputs of one run length through :func:`run_batch`.
+def _compiled_law(scenario: Scenario) -> CompiledLaw | None:
+    """The compiled law of a scenario's controller class (built and reset here), or None
+    for the built-in laws and for a class called from Python."""
+    if not scenario.controller.is_class:
+        return None
+    return compiled_law_of(build_controller(scenario), controller_label(scenario))
+
+
+def _pair_signals(scenario: Scenario) -> tuple[str, ...]:
+    return pair_signal_names(scenario.controller.pitch, scenario.controller.yaw)
+
+
+def _run_group(
+    inputs: Sequence[KernelInputs],
+) -> list[tuple[tuple[np.ndarray, ...], np.ndarray, int, int, int]]:
+    """Run kernel inputs of one law and run length through :func:`run_batch`.
 
     Runs are grouped by length so that padding never multiplies the memory of a
-    batch that mixes short and long runs.
+    batch that mixes short and long runs. Returns each run's outputs, signals and
+    ``(n_rows, diverged_step, bad_sample)``.
     """
     args = _stack_inputs(inputs)
     n_max = int(args[0].max())
     outputs = [np.zeros((len(inputs), *a.shape), a.dtype) for a in allocate_outputs(n_max)]
-    status = np.zeros((len(inputs), 2), dtype=np.int64)
+    status = np.zeros((len(inputs), 3), dtype=np.int64)
     with numba.parallel_chunksize(1):  # runs of unequal cost: hand them out one by one
         run_batch(*args, *outputs, status)
+    signals = args[3 + KernelInputs._fields.index("signals")]
     return [
-        (tuple(o[b] for o in outputs), int(status[b, 0]), int(status[b, 1]))
+        (tuple(o[b] for o in outputs), signals[b], *(int(v) for v in status[b]))
         for b in range(len(inputs))
     ]

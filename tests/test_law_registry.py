@@ -1,0 +1,150 @@
+"""The built-in laws' registration and the compiled laws' keys.
+
+A new built-in law is one module plus one registration (``LAW_MODULES``): it then
+parses, pairs with any other law, runs in the compiled loop, and is listed, with no
+other change. Every compiled law gets its own compiled loop, keyed by a hash of its
+code, so two laws never share machine code and an edited law is compiled anew.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from heli2dof import ScenarioError, parse_scenario, simulate, simulate_many
+from heli2dof.controllers import laws
+from heli2dof.controllers.compiled import LawKey
+from heli2dof.controllers.pair import ControllerPair
+from heli2dof.engine.loop import ClosedLoop
+
+USER = Path(__file__).parent / "user"
+SCENARIO = {"duration_s": 4.0, "sample_time_s": 0.01, "reference": {"pitch": {"shape": "square"}}}
+
+
+@pytest.fixture
+def registered(monkeypatch):
+    """``tests/user/axis_law_example.py`` registered as a built-in law."""
+    monkeypatch.syspath_prepend(str(USER))
+    monkeypatch.setattr(laws, "LAW_MODULES", (*laws.LAW_MODULES, "axis_law_example"))
+    laws._modules.cache_clear()
+    yield
+    laws._modules.cache_clear()
+
+
+def test_registered_names_are_the_modules_laws() -> None:
+    assert tuple(laws.axis_laws()) == ("lqr", "ibs", "aibs", "open_loop")
+    assert laws.laws_for("yaw") == ("lqr", "ibs", "open_loop")  # AIBS adapts the pitch mass
+    assert set(laws.law_tables()) == {"lqr", "backstepping", "adaptation", "open_loop"}
+
+
+def test_a_new_law_is_one_module_and_one_registration(registered, capsys) -> None:
+    from heli2dof.controllers.cli import _cmd_controllers
+
+    new = {**SCENARIO, "controller": {"pitch": "pd_voltage", "yaw": "open_loop"}}
+    result = simulate(parse_scenario(new))
+    # the same closed loop with the law written as a plain-Python class
+    python = {**SCENARIO, "controller": {"class": "axis_law_example.py:PythonPD"}}
+    reference = simulate(parse_scenario(python, folder=USER))
+    assert np.array_equal(result.x, reference.x)
+    assert np.array_equal(result.voltages, reference.voltages)
+    assert np.array_equal(result.signals["error_sum"], reference.signals["error_sum"])
+    assert np.isnan(result.mass_hat).all()  # the law records no estimate
+    # a law that is not registered for an axis is refused there, naming the choices
+    _cmd_controllers(None)
+    assert "pd_voltage   a PD voltage law (test)" in capsys.readouterr().out
+    with pytest.raises(ScenarioError, match="controller.yaw must be one of .*pd_voltage"):
+        parse_scenario({"controller": {"yaw": "aibs"}})
+
+
+def test_laws_pair_into_one_compiled_law_per_pairing() -> None:
+    a = ControllerPair(parse_scenario({}).controller, parse_scenario({}).plant, 0.01)
+    b = ControllerPair(
+        parse_scenario({"controller": {"pitch": "ibs"}}).controller, parse_scenario({}).plant, 0.01
+    )
+    assert isinstance(a.key, LawKey) and a.key.startswith("pair:aibs/lqr:")
+    assert b.key.startswith("pair:ibs/lqr:") and a.key != b.key
+    assert a.signal_names == ("mass_hat_kg",) and b.signal_names == ()
+    # params = [anti_windup, pitch params, yaw params]; state = [pitch, yaw, the model]
+    assert a.params.size == 1 + 8 + 8 and a.state.size == 5 + 4 + 13
+
+
+def _law_file(folder: Path, name: str, kp: float) -> str:
+    """A compiled law file (the docs' PD form) with its own proportional gain."""
+    (folder / f"{name}.py").write_text(
+        f"""
+import numpy as np
+from heli2dof.controllers.compiled import CompiledLaw, law_step
+
+
+@law_step
+def step(t_s, y, ref, params, state, signals):
+    return {kp} * (ref[0, 0] - y[0]) - 4.0 * y[1] + 6.0, 0.0
+
+
+class Law:
+    def reset(self, context):
+        pass
+
+    def compiled_law(self):
+        return CompiledLaw(step, np.zeros(0))
+""",
+        encoding="utf-8",
+    )
+    return f"{name}.py:Law"
+
+
+def test_each_compiled_law_runs_its_own_code(tmp_path: Path) -> None:
+    """Two laws with the same function names in two files: two keys, two results."""
+    runs = {}
+    for name, kp in (("law_a", 20.0), ("law_b", 5.0)):
+        cls = _law_file(tmp_path, name, kp)
+        scenario = parse_scenario({**SCENARIO, "controller": {"class": cls}}, folder=tmp_path)
+        loop = ClosedLoop(scenario)
+        loop.run()
+        runs[name] = (loop.inputs.law, loop.result())
+    (key_a, a), (key_b, b) = runs["law_a"], runs["law_b"]
+    assert key_a != key_b
+    assert not np.array_equal(a.x, b.x)
+    # the first sample's voltage is the law's own: kp (r - y) - 4 y' + 6 from rest
+    s = a.scenario
+    for kp, r in ((20.0, a), (5.0, b)):
+        expected = kp * (r.references[0, 0, 0] - s.initial.to_state()[0]) + 6.0
+        assert r.voltages[0, 0] == pytest.approx(min(max(expected, -24.0), 24.0))
+
+
+def test_an_edited_law_file_gets_a_new_key(tmp_path: Path) -> None:
+    keys = []
+    for kp in (20.0, 21.0):
+        cls = _law_file(tmp_path, "edited", kp)
+        path = tmp_path / "edited.py"
+        spec = importlib.util.spec_from_file_location(f"edited_{len(keys)}", path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        sys.modules.pop(f"edited_{len(keys)}", None)
+        law = module.Law()
+        law.reset(None)
+        keys.append(law.compiled_law().checked(cls).key)
+    assert keys[0] != keys[1]
+
+
+def test_simulate_many_runs_compiled_laws_in_the_parallel_batch(tmp_path, monkeypatch) -> None:
+    from heli2dof.sweeps import batch
+
+    cls = _law_file(tmp_path, "batched", 20.0)
+    scenarios = [
+        parse_scenario(
+            {**SCENARIO, "controller": {"class": cls}, "plant": {"mass_kg": m}}, folder=tmp_path
+        )
+        for m in (1.2, 1.5, 1.8)
+    ] + [parse_scenario(SCENARIO)]
+    alone = [simulate(s) for s in scenarios]
+    calls = []
+    monkeypatch.setattr(batch, "simulate", lambda s: calls.append(s) or simulate(s))
+    many = simulate_many(scenarios, workers=2)
+    assert calls == []  # none of them went through simulate one by one
+    for a, m in zip(alone, many, strict=True):
+        assert np.array_equal(a.x, m.x) and np.array_equal(a.voltages, m.voltages)
