@@ -63,11 +63,13 @@ def _first_half(t: float, period: float) -> bool:
 
 
 @compiled
-def _evaluate(
-    t: np.ndarray, shape: int, a: float, o: float, period: float, out: np.ndarray
-) -> None:
-    """Write ``(r, r', r'')`` at times ``t`` (s) into the rows of ``out`` (shape (N, 3))."""
+def _evaluate(t: np.ndarray, shape: int, a: float, o: float, period: float, out: np.ndarray) -> int:
+    """Write ``(r, r', r'')`` at times ``t`` (s) into the rows of ``out`` (shape (N, 3)).
+
+    Returns the first row that is not finite (extreme numbers overflow), or -1.
+    """
     w = 2.0 * np.pi / period
+    bad = -1
     for k in range(t.size):
         tk = t[k]
         r, dr, ddr = o, 0.0, 0.0
@@ -83,18 +85,29 @@ def _evaluate(
             r = o + a * (2.0 * (phase - math.floor(phase)) - 1.0)
             dr = 2.0 * a / period
         out[k, 0], out[k, 1], out[k, 2] = r, dr, ddr
+        if bad < 0 and not (math.isfinite(r) and math.isfinite(dr) and math.isfinite(ddr)):
+            bad = k
+    return bad
 
 
 @compiled
-def _prefilter(r: np.ndarray, omega: float, ts: float, out: np.ndarray) -> None:
-    """The filtered ``(y, y', y'')`` of the samples ``r`` into ``out`` (may be ``r``'s rows)."""
+def _prefilter(r: np.ndarray, omega: float, ts: float, out: np.ndarray) -> int:
+    """The filtered ``(y, y', y'')`` of the samples ``r`` into ``out`` (may be ``r``'s rows).
+
+    Returns the first row that is not finite, or -1.
+    """
     w = omega
     y, v = r[0], 0.0
+    bad = -1
     for k in range(r.size):
         rk = r[k]
         if k > 0:
             y, v = second_order_step(y, v, rk, w, 1.0, ts)
-        out[k, 0], out[k, 1], out[k, 2] = y, v, w * w * (rk - y) - 2.0 * w * v
+        acc = w * w * (rk - y) - 2.0 * w * v
+        out[k, 0], out[k, 1], out[k, 2] = y, v, acc
+        if bad < 0 and not (math.isfinite(y) and math.isfinite(v) and math.isfinite(acc)):
+            bad = k
+    return bad
 
 
 MULTISINE_GRID = 64
@@ -121,6 +134,19 @@ def _shape_code(spec: ReferenceSpec) -> int:
     return REFERENCE_SHAPES.index(spec.shape)
 
 
+def _fill(spec: ReferenceSpec, t: np.ndarray, out: np.ndarray) -> int:
+    """Write the reference without prefilter at the times ``t`` into ``out``; return the
+    first row that is not finite, or -1."""
+    a, o = math.radians(spec.amplitude_deg), math.radians(spec.offset_deg)
+    shape = _shape_code(spec)
+    if shape != MULTISINE:
+        return _evaluate(t, shape, a, o, float(spec.period_s), out)
+    out[:, :] = _multisine(a, spec.period_s, spec.harmonics, t)
+    out[:, 0] += o
+    finite = np.isfinite(out).all(axis=1)
+    return -1 if finite.all() else int(np.argmin(finite))
+
+
 def reference_signal(
     spec: ReferenceSpec, t: np.ndarray, out: np.ndarray | None = None
 ) -> np.ndarray:
@@ -142,13 +168,7 @@ def reference_signal(
     """
     t = np.ascontiguousarray(t, dtype=float).reshape(-1)
     out = np.empty((t.size, 3)) if out is None else out
-    a, o = math.radians(spec.amplitude_deg), math.radians(spec.offset_deg)
-    shape = _shape_code(spec)
-    if shape == MULTISINE:
-        out[:, :] = _multisine(a, spec.period_s, spec.harmonics, t)
-        out[:, 0] += o
-    else:
-        _evaluate(t, shape, a, o, float(spec.period_s), out)
+    _fill(spec, t, out)
     return out
 
 
@@ -165,6 +185,17 @@ def prefilter(r: np.ndarray, omega_rad_s: float, ts: float) -> np.ndarray:
     return out
 
 
+def _samples(spec: ReferenceSpec, t: np.ndarray, ts: float, out: np.ndarray) -> int:
+    """The reference at the sample times ``t`` into ``out``, prefiltered if the spec asks;
+    the first row that is not finite, or -1."""
+    with np.errstate(all="ignore"):  # extreme specs overflow: the caller is told where
+        bad = _fill(spec, t, out)
+        if spec.prefilter_rad_s > 0:
+            raw = np.ascontiguousarray(out[:, 0])
+            bad = _prefilter(raw, float(spec.prefilter_rad_s), float(ts), out)
+    return bad
+
+
 def reference_samples(
     spec: ReferenceSpec, n_samples: int, ts: float, out: np.ndarray | None = None
 ) -> np.ndarray:
@@ -176,28 +207,18 @@ def reference_samples(
         ``out`` when given; not finite where the spec's numbers overflow (e.g. a
         period of 1e-320 s).
     """
-    with np.errstate(all="ignore"):  # extreme specs overflow: the caller checks finiteness
-        raw = reference_signal(spec, np.arange(n_samples) * ts, out)
-        if spec.prefilter_rad_s > 0:
-            _prefilter(np.ascontiguousarray(raw[:, 0]), float(spec.prefilter_rad_s), float(ts), raw)
-    return raw
-
-
-@compiled
-def first_non_finite(values: np.ndarray) -> int:
-    """The first row of ``values`` (shape (N, 3)) that holds a non-finite number, or -1."""
-    for k in range(values.shape[0]):
-        for j in range(values.shape[1]):
-            if not math.isfinite(values[k, j]):
-                return k
-    return -1
+    out = np.empty((n_samples, 3)) if out is None else out
+    _samples(spec, np.arange(n_samples) * ts, ts, out)
+    return out
 
 
 def run_references(
     pitch: ReferenceSpec, yaw: ReferenceSpec, n_samples: int, ts: float
-) -> np.ndarray:
-    """Both axes' references at the samples, shape ``(n_samples, 2, 3)`` (pitch, yaw)."""
+) -> tuple[np.ndarray, tuple[int, int]]:
+    """Both axes' references at the samples, shape ``(n_samples, 2, 3)`` (pitch, yaw), and
+    each axis's first sample that is not finite (its numbers overflow), or -1."""
+    t = np.arange(n_samples) * ts
     refs = np.empty((n_samples, 2, 3))
-    reference_samples(pitch, n_samples, ts, refs[:, 0, :])
-    reference_samples(yaw, n_samples, ts, refs[:, 1, :])
-    return refs
+    bad_pitch = _samples(pitch, t, ts, refs[:, 0, :])
+    bad_yaw = _samples(yaw, t, ts, refs[:, 1, :])
+    return refs, (bad_pitch, bad_yaw)

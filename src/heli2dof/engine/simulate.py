@@ -13,7 +13,7 @@ from heli2dof.actuator import actuator_arrays
 from heli2dof.controllers.compiled import CompiledLaw
 from heli2dof.controllers.pair import ControllerPair
 from heli2dof.engine.result import SimulationResult
-from heli2dof.references import first_non_finite, run_references
+from heli2dof.references import run_references
 from heli2dof.scenario import ControllerSpec, Scenario, ScenarioError
 from heli2dof.sensors import sensor_arrays
 
@@ -74,9 +74,8 @@ def plant_inputs(scenario: Scenario, n_samples: int | None = None) -> PlantInput
     x0 = scenario.initial.to_state()
     rows, starts = parameter_schedule(scenario)
     dist = scenario.disturbances
-    refs = run_references(scenario.reference_pitch, scenario.reference_yaw, n, ts)
-    for axis, name in enumerate(("pitch", "yaw")):
-        k = first_non_finite(refs[:, axis])
+    refs, bad = run_references(scenario.reference_pitch, scenario.reference_yaw, n, ts)
+    for name, k in zip(("pitch", "yaw"), bad, strict=True):
         if k >= 0:
             raise ScenarioError(
                 f"reference.{name}: the reference or its derivatives overflow at t = "
