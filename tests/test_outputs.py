@@ -519,3 +519,26 @@ def test_compiling_is_announced_only_when_the_cache_lacks_the_code(
     assert capsys.readouterr().err.startswith("compiling the simulator")
     jit.say_if_compiling()
     assert capsys.readouterr().err == ""
+
+
+def test_a_stop_signal_while_a_figure_is_drawn_waits_for_the_file(tmp_path: Path) -> None:
+    """matplotlib's C code turns an exception raised inside it into an unrelated error;
+    so save_figure holds the signal until the file is written, then stops."""
+    import matplotlib.pyplot as plt
+
+    from heli2dof.outputs import Interrupted, stop_signals
+    from heli2dof.plotting import save_figure
+
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, 1], marker="o")
+    original = fig.savefig
+
+    def savefig(path, **kwargs):
+        os.kill(os.getpid(), signal.SIGTERM)  # arrives in the middle of the drawing
+        original(path, **kwargs)
+
+    fig.savefig = savefig
+    with pytest.raises(Interrupted), stop_signals():
+        save_figure(fig, tmp_path / "f.svg")
+    plt.close(fig)
+    assert (tmp_path / "f.svg").read_text().rstrip().endswith("</svg>")

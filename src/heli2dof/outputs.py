@@ -116,7 +116,7 @@ def stop_signals() -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def _signals_deferred() -> Iterator[None]:
+def signals_deferred() -> Iterator[None]:
     """A stop signal arriving inside waits until the end (swaps and clean-ups finish)."""
     _signals["defer"] += 1
     try:
@@ -269,7 +269,7 @@ def _swap_in(stage: Path, out: Path) -> None:
 def _remove(stage: Path | None) -> None:
     """Remove a staging folder (a stop signal waits until it is gone)."""
     if stage is not None:
-        with _signals_deferred():
+        with signals_deferred():
             shutil.rmtree(stage, ignore_errors=True)
 
 
@@ -300,11 +300,11 @@ def staged_output(out_dir: str | Path) -> Iterator[Path]:
     with stop_signals():
         stage = None
         try:
-            with _signals_deferred():
+            with signals_deferred():
                 stage = _make_stage(parent, prefix, out)
             (stage / MARKER).write_text(_MARKER_TEXT, encoding="utf-8")
             yield stage
-            with _signals_deferred():
+            with signals_deferred():
                 os.chmod(stage, 0o777 & ~_umask())
                 try:
                     _swap_in(stage, out)
@@ -333,10 +333,10 @@ def staged_entries(folder: str | Path) -> Iterator[Path]:
     with stop_signals():
         stage = None
         try:
-            with _signals_deferred():
+            with signals_deferred():
                 stage = _make_stage(folder, prefix, folder)
             yield stage
-            with _signals_deferred():
+            with signals_deferred():
                 _replace_entries(stage, folder)
         finally:
             _remove(stage)

@@ -4,8 +4,8 @@ A controller class whose objects have a method ``compiled_law()`` (instead of, o
 besides, ``step``) returns a :class:`CompiledLaw`: two functions compiled with
 :func:`law_step` and :func:`law_applied` and the law's own parameter, state and
 signal arrays. The compiled closed loop (:func:`heli2dof.engine.kernel.run_samples`)
-calls them directly, so a sample costs no Python call at all. ``reset(context)`` is called first, as for any
-controller; ``compiled_law()`` after it.
+calls them directly, so a sample costs no Python call at all. ``reset(context)`` is
+called first, as for any controller; ``compiled_law()`` after it.
 
 The two functions, in numba's nopython subset::
 

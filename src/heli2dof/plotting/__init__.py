@@ -15,6 +15,20 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from heli2dof.engine.result import SimulationResult  # noqa: E402
+from heli2dof.outputs import signals_deferred  # noqa: E402
+
+
+def save_figure(fig: plt.Figure, path: str | Path, **kwargs) -> None:
+    """``fig.savefig(path, **kwargs)`` with the stop signals held until it returns.
+
+    A signal that arrives while matplotlib's C code draws comes out of it as an
+    unrelated error (``ValueError: Invalid affine transformation matrix``, seen once
+    in the paper kill test); held, it stops the command right after the file is
+    written, as at any other moment.
+    """
+    with signals_deferred():
+        fig.savefig(path, **kwargs)
+
 
 REFERENCE_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.0, "label": "reference"}
 
@@ -88,5 +102,5 @@ def plot_trajectory(result: SimulationResult, path: str | Path) -> None:
     if has_undrawn(*series.values()):
         title += f" ({UNDRAWN_NOTE})"
     axes[0].set_title(title)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from heli2dof.plotting import REFERENCE_STYLE, plt
+from heli2dof.plotting import REFERENCE_STYLE, plt, save_figure
 
 FORMATS = ("png", "svg")
 MAX_POINTS = 800
@@ -26,7 +26,8 @@ def _save(fig: plt.Figure, folder: Path, stem: str, footer: str) -> Path:
     """Save ``fig`` as ``stem.png`` and ``stem.svg`` in ``folder``; return the PNG's path."""
     fig.text(0.99, 0.005, footer, ha="right", va="bottom", fontsize="x-small", color="0.4")
     for fmt in FORMATS:
-        fig.savefig(
+        save_figure(
+            fig,
             folder / f"{stem}.{fmt}",
             dpi=100,
             metadata={"Description": footer} if fmt == "png" else None,

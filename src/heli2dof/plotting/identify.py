@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from heli2dof.identify.fit import Identification, LogFit
-from heli2dof.plotting import plt
+from heli2dof.plotting import plt, save_figure
 
 MAX_POINTS = 3000
 """Points drawn per line (longer logs are thinned evenly; the data are not changed)."""
@@ -40,7 +40,7 @@ def plot_log_fit(fit: LogFit, title: str, path: str | Path) -> None:
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("time (s)")
     axes[0].set_title(title)
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, dpi=100)
     plt.close(fig)
 
 
@@ -67,5 +67,5 @@ def plot_estimates(ident: Identification, path: str | Path) -> None:
     ax.set_xlabel("difference from the scenario's value (%)")
     ax.grid(True, axis="x", alpha=0.3)
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, dpi=100)
     plt.close(fig)

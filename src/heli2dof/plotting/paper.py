@@ -9,7 +9,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from heli2dof.engine.result import SimulationResult
-from heli2dof.plotting import REFERENCE_STYLE, mark_events
+from heli2dof.plotting import REFERENCE_STYLE, mark_events, save_figure
 
 LAW_COLOURS = {"aibs": "tab:blue", "lqr": "tab:red", "ibs": "tab:green", "open_loop": "tab:gray"}
 """Line colour of a run, by its pitch law."""
@@ -30,7 +30,7 @@ def _at_least(ax: plt.Axes, span: float) -> None:
 
 def _save(fig: plt.Figure, paths: Sequence[str | Path], dpi: int = PNG_DPI) -> None:
     for path in paths:
-        fig.savefig(path, dpi=dpi)
+        save_figure(fig, path, dpi=dpi)
     plt.close(fig)
 
 

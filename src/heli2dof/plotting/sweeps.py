@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from heli2dof.plotting import UNDRAWN_NOTE, drawable, has_undrawn, plt
+from heli2dof.plotting import UNDRAWN_NOTE, drawable, has_undrawn, plt, save_figure
 from heli2dof.sweeps.spec import SweepSpec
 from heli2dof.sweeps.summary import PITCH_RMS, YAW_RMS, diverged_runs, failed_runs, settings
 
@@ -78,7 +78,7 @@ def plot_sweep(table: pa.Table, spec: SweepSpec, folder: str | Path) -> list[Pat
         note = f" ({UNDRAWN_NOTE})" if undrawn else ""
         fig.suptitle(f"{spec.base_name}: {shown}{note}")
         path = folder / f"rms_vs_{key.replace('.', '_')}.png"
-        fig.savefig(path, dpi=100)
+        save_figure(fig, path, dpi=100)
         plt.close(fig)
         paths.append(path)
     return paths
@@ -99,5 +99,5 @@ def plot_convergence(
     ax.set_ylabel(cost_name)
     ax.grid(True, alpha=0.3)
     ax.legend()
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, dpi=100)
     plt.close(fig)
