@@ -19,7 +19,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import scipy.io
 
 from heli2dof.engine import SimulationResult
 from heli2dof.experiments.catalog import controller_label
@@ -168,6 +167,8 @@ def write_paper_mat(
     ``metrics.csv`` columns) and ``study`` (a struct of the study's columns, one
     entry per case). Every name is a valid MATLAB identifier of at most 31 characters.
     """
+    import scipy.io  # only here: every command line imports this module (heli2dof paper)
+
     runs = {r.scenario.name: _run_struct(r, scenario_texts[r.scenario.name]) for r in results}
     data = {
         "runs": runs,

@@ -22,9 +22,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
 import heli2dof
 from heli2dof.engine import SimulationResult, simulate
 from heli2dof.experiments import shipped_scenarios
@@ -247,6 +244,9 @@ def reproduce(
 
 
 def _cmd_paper(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
     start = time.perf_counter()
     check_target(args.out)  # before the progress bar: an unusable --out is one line
     console = Console(stderr=True)

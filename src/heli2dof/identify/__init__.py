@@ -5,18 +5,31 @@ one or more logs by multiple shooting (:mod:`.fit`), with standard errors,
 intervals and identifiability warnings; :mod:`.logs` reads and checks the logs,
 :mod:`.uncertainty` gives the standard errors, intervals and warnings, :mod:`.report`
 writes the outputs, :mod:`.excite` designs an excitation experiment.
+
+The names below load their module on first use (PEP 562): the command line imports
+:mod:`.cli` for every command, and the fit's scipy would otherwise cost every
+``heli2dof`` command about 45 ms.
 """
 
-from heli2dof.identify.fit import Identification, Settings, identify
-from heli2dof.identify.logs import Log, LogError, check_log, log_of, read_log
+import importlib
 
-__all__ = [
-    "Identification",
-    "Log",
-    "LogError",
-    "Settings",
-    "check_log",
-    "identify",
-    "log_of",
-    "read_log",
-]
+_MODULE_OF = {
+    "Identification": "fit",
+    "Settings": "fit",
+    "identify": "fit",
+    "Log": "logs",
+    "LogError": "logs",
+    "check_log": "logs",
+    "log_of": "logs",
+    "read_log": "logs",
+}
+
+__all__ = sorted(_MODULE_OF)
+
+
+def __getattr__(name: str):
+    if name not in _MODULE_OF:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{_MODULE_OF[name]}"), name)
+    globals()[name] = value
+    return value
