@@ -16,7 +16,6 @@ outside::
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 
 M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
 MMAP_THRESHOLD = 32 * 2**20
@@ -27,11 +26,8 @@ TRIM_THRESHOLD = 256 * 2**20
 
 def retain_freed_memory() -> bool:
     """Set glibc's malloc thresholds (see the module docstring); False where there is no glibc."""
-    name = ctypes.util.find_library("c")
-    if not name:
-        return False
-    try:
-        mallopt = ctypes.CDLL(name).mallopt
+    try:  # the C library the interpreter runs on, already loaded: no library search
+        mallopt = ctypes.CDLL(None).mallopt
     except (OSError, AttributeError):
         return False
     mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
