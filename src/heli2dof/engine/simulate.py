@@ -74,13 +74,14 @@ def plant_inputs(scenario: Scenario, n_samples: int | None = None) -> PlantInput
     rows, starts = parameter_schedule(scenario)
     dist = scenario.disturbances
     refs = run_references(scenario.reference_pitch, scenario.reference_yaw, n, ts)
-    for axis, values in zip(("pitch", "yaw"), refs.transpose(1, 0, 2), strict=True):
-        if not np.all(np.isfinite(values)):
-            k = int(np.argmax(~np.all(np.isfinite(values), axis=1)))
-            raise ScenarioError(
-                f"reference.{axis}: the reference or its derivatives overflow at t = "
-                f"{k * ts:g} s (amplitude_deg, period_s or prefilter_rad_s too extreme)"
-            )
+    if not np.isfinite(refs).all():  # 7 us; searching each axis costs 60 us a run
+        for axis, values in zip(("pitch", "yaw"), refs.transpose(1, 0, 2), strict=True):
+            if not np.all(np.isfinite(values)):
+                k = int(np.argmax(~np.all(np.isfinite(values), axis=1)))
+                raise ScenarioError(
+                    f"reference.{axis}: the reference or its derivatives overflow at t = "
+                    f"{k * ts:g} s (amplitude_deg, period_s or prefilter_rad_s too extreme)"
+                )
     s_cfg, s_state, noise = sensor_arrays(scenario.sensor, x0, ts, n)
     actuator, actuator_noise = actuator_arrays(scenario.actuator, n)
     return PlantInputs(

@@ -110,9 +110,10 @@ def _stack(arrays: Sequence[np.ndarray], fill: float | int = 0) -> np.ndarray:
     """Stack arrays along a new first axis, padding their first axis with ``fill``."""
     first = arrays[0]
     length = max(a.shape[0] for a in arrays) if first.ndim else 0
-    out = np.full((len(arrays), length, *first.shape[1:]), fill, dtype=first.dtype)
-    for i, a in enumerate(arrays):
+    out = np.empty((len(arrays), length, *first.shape[1:]), dtype=first.dtype)
+    for i, a in enumerate(arrays):  # each element written once (a chunk's arrays are MBs)
         out[i, : a.shape[0]] = a
+        out[i, a.shape[0] :] = fill
     return out
 
 
