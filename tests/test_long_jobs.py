@@ -16,6 +16,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from heli2dof import parse_scenario
+from heli2dof import scenario as scenario_module
 from heli2dof.cli import main
 from heli2dof.outputs import OutputError
 from heli2dof.scenario import MAX_PLANT_STEPS, MAX_SAMPLES, ScenarioError
@@ -364,11 +365,9 @@ def test_a_huge_grid_is_read_without_building_its_runs(tmp_path: Path, monkeypat
     masses = [float(m) for m in np.linspace(1.0, 2.5, 1000)]
     gammas = [float(g) for g in np.linspace(1.0, 20.0, 1000)]
     grid = {"plant.mass_kg": masses, "controller.adaptation.gamma": gammas}
-    built = []
-    real = parse_sweep.__globals__["parse_scenario"]
-    monkeypatch.setitem(
-        parse_sweep.__globals__, "parse_scenario", lambda *a, **k: built.append(1) or real(*a, **k)
-    )
+    built = []  # every Scenario built runs check_scenario, however it is made
+    real = scenario_module.check_scenario
+    monkeypatch.setattr(scenario_module, "check_scenario", lambda s: built.append(1) or real(s))
     spec = parse_sweep({"base": "base.toml", "samples": 10**4, "grid": grid}, huge(tmp_path).parent)
     assert spec.n_runs == 10**10 and len(built) == 1 + 2000
     assert spec.run_values(10**10 - 1) == {

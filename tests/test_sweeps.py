@@ -131,6 +131,50 @@ def test_bare_and_quoted_dotted_keys_mean_the_same(tmp_path: Path) -> None:
     assert spec.run_values(7) == quoted.run_values(7)
 
 
+PUSHED = BASE + "[[disturbance]]\nt_s = 0.5\npitch_torque_Nm = 0.1\n"
+FAST_BASES = {
+    "plain": PUSHED,
+    "dotted": '"initial.yaw_deg" = 5.0\n' + PUSHED,  # a dotted key: each run is parsed whole
+}
+
+FAST_VALUES = [
+    {"plant.mass_kg": 2.0, "controller.pitch": "lqr"},
+    {"plant.mass_kg": 2},  # an int, made a float as in a file
+    {"controller.adaptation.gamma": 3.0, "reference.pitch.period_s": 5.0},
+    {"disturbance[0].pitch_torque_Nm": -0.2, "sample_time_s": 0.01},
+    {"name": "renamed", "sensor.model": "encoder", "actuator.delay_samples": 2},
+    {"reference.yaw": {"shape": "square", "amplitude_deg": 5.0}},  # a table value
+    {"initial.pitch_deg": 10.0, "controller.lqr.q": [1, 2, 3, 4, 5, 6]},
+    {"plant.mass_kg": -1.0},  # errors: the same message as a whole parse
+    {"plant.mass_kg": True},
+    {"plant.mass_kg": 1.0, "controller.model_mass_kg": 9.0},  # outside AIBS's bounds
+    {"sample_time_s": 0.0015},  # not a multiple of step_s
+    {"controller.pitch": "pid"},
+    {"reference.pitch.shape": "triangle", "plant.mass_kg": -1.0},  # the first table's error
+    {"sensor.seed": -3},
+    {"reference.yaw": {"shape": "sine", "period.s": 5.0}},  # a dotted key in a table value
+    {"plant.masss_kg": 1.0},
+    {"durations": 1.0},
+]
+
+
+@pytest.mark.parametrize("base", FAST_BASES.values(), ids=FAST_BASES.keys())
+@pytest.mark.parametrize("values", FAST_VALUES, ids=range(len(FAST_VALUES)))
+def test_a_run_scenario_is_the_whole_parse_of_its_file(tmp_path: Path, base, values) -> None:
+    """Re-parsing only the tables a run changes gives the scenario (or the error) that
+    parsing the run's whole file gives."""
+    spec = load_sweep(write(tmp_path, base=base))
+    data = with_values(spec.base, values)
+    try:
+        expected = parse_scenario(data, name=spec.base_name, folder=spec.base_folder)
+    except ScenarioError as exc:
+        with pytest.raises(ScenarioError) as got:
+            spec.scenario(values)
+        assert str(got.value) == str(exc)
+    else:
+        assert spec.scenario(values) == expected
+
+
 # --------------------------------------------------------------------------- the command
 
 

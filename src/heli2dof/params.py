@@ -55,7 +55,10 @@ def parameter_problem(field: str, value: object) -> str | None:
     Every parameter is a finite real number; see :data:`POSITIVE` and
     :data:`NONNEGATIVE` for the sign rules.
     """
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+    # a float passes the type test; asking numbers.Real costs a sweep's every run ~10 us
+    if type(value) is not float and (
+        isinstance(value, bool) or not isinstance(value, numbers.Real)
+    ):
         return f"must be a number (got {value!r})"
     if not math.isfinite(value):
         return f"must be finite (got {value})"
@@ -113,10 +116,10 @@ class PlantParams:
     v_yaw_max_V: float = 15.0
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            problem = parameter_problem(f.name, getattr(self, f.name))
+        for name in FIELDS:
+            problem = parameter_problem(name, getattr(self, name))
             if problem:
-                raise ParameterError(f.name, problem)
+                raise ParameterError(name, problem)
 
     @property
     def pitch_inertia_kg_m2(self) -> float:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import math
 import numbers
 import tomllib
@@ -330,7 +331,10 @@ def _fmt(value: Any) -> str:
 
 def _check_number(value: Any, key: str, rule=None) -> None:
     """Refuse anything but a finite real number that satisfies ``rule``."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+    # a float passes the type test; asking numbers.Real costs a sweep's every run ~10 us
+    if type(value) is not float and (
+        isinstance(value, bool) or not isinstance(value, numbers.Real)
+    ):
         raise ScenarioError(f"{key} must be a number (got {_fmt(value)})")
     if not math.isfinite(value):
         raise ScenarioError(f"{key} must be finite (got {value})")
@@ -359,10 +363,14 @@ def _check_record(obj: Any, cls: type, key: str, rules: Mapping[str, Any] = {}) 
     """``obj`` is a ``cls`` whose float fields are finite and obey ``rules`` (file names)."""
     if not isinstance(obj, cls):
         raise ScenarioError(f"{key} must be a {cls.__name__} (got {_fmt(obj)})")
-    for f in dataclasses.fields(cls):
-        if f.type == "float":
-            name = f.name.rstrip("_")  # lambda_ is "lambda" in a file
-            _check_number(getattr(obj, f.name), f"{key}.{name}", rules.get(name))
+    for field_name, name in _float_fields(cls):
+        _check_number(getattr(obj, field_name), f"{key}.{name}", rules.get(name))
+
+
+@functools.cache
+def _float_fields(cls: type) -> tuple[tuple[str, str], ...]:
+    """The float fields of a record class: (field name, name in a file; lambda_ is lambda)."""
+    return tuple((f.name, f.name.rstrip("_")) for f in dataclasses.fields(cls) if f.type == "float")
 
 
 def _check_parameters(values: Any, key: str) -> None:
@@ -672,7 +680,7 @@ def _merge(into: dict[str, Any], key: str, value: Any, prefix: str) -> None:
         raise ScenarioError(f"{prefix}{key} is given twice, under two spellings; give it once")
 
 
-_TOP_KEYS = (
+TOP_KEYS = (
     "name",
     "description",
     "duration_s",
@@ -686,6 +694,7 @@ _TOP_KEYS = (
     "sensor",
     "actuator",
 )
+"""The keys a scenario file may have at its top level."""
 
 
 def _parse_reference(table: Any, key: str) -> ReferenceSpec:
@@ -870,24 +879,61 @@ def parse_scenario(
         With a message naming the first offending key.
     """
     data = nest_dotted_keys(_table(data, "scenario"))
-    _check_keys(data, _TOP_KEYS, "")
+    _check_keys(data, TOP_KEYS, "")
+    return Scenario(**scenario_parts(data, name, folder))
+
+
+TABLES = ("initial", "plant", "disturbance", "reference", "controller", "sensor", "actuator")
+"""The top-level tables of a scenario file, in the order :func:`scenario_parts` parses them."""
+
+
+def scenario_parts(
+    data: Mapping[str, Any],
+    name: str = "scenario",
+    folder: str | Path | None = None,
+    tables: Iterable[str] = TABLES,
+) -> dict[str, Any]:
+    """The :class:`Scenario` keyword arguments of a scenario mapping's top-level values
+    and of its ``tables`` (of :data:`TABLES`; parsed in that order).
+
+    :func:`parse_scenario` builds a scenario from all of them. A sweep's run differs
+    from its base scenario in a few keys: it parses only the tables those keys are in
+    and takes the others' arguments from the base (:meth:`heli2dof.sweeps.spec.SweepSpec.scenario`).
+
+    ``data`` must have its dotted keys nested already (:func:`nest_dotted_keys`) and no
+    unknown top-level key.
+
+    Raises
+    ------
+    ScenarioError
+        With a message naming the first offending key.
+    """
+    tables = set(tables)
     kw: dict[str, Any] = {"name": data.get("name", name)}
     kw["description"] = data.get("description", "")
     for key in ("duration_s", "step_s", "sample_time_s"):
         if key in data:
             kw[key] = _number(data[key], key)
-    kw["initial"] = _numbers(_table(data.get("initial", {}), "initial"), InitialState, "initial.")
-    kw["plant"], kw["changes"] = _parse_plant(data.get("plant", {}))
-    kw["disturbances"] = _parse_disturbances(data.get("disturbance", []))
-    ref = _table(data.get("reference", {}), "reference")
-    _check_keys(ref, ("pitch", "yaw"), "reference.")
-    kw["reference_pitch"] = _parse_reference(ref.get("pitch", {}), "reference.pitch")
-    kw["reference_yaw"] = _parse_reference(ref.get("yaw", {}), "reference.yaw")
+    if "initial" in tables:
+        initial = _table(data.get("initial", {}), "initial")
+        kw["initial"] = _numbers(initial, InitialState, "initial.")
+    if "plant" in tables:
+        kw["plant"], kw["changes"] = _parse_plant(data.get("plant", {}))
+    if "disturbance" in tables:
+        kw["disturbances"] = _parse_disturbances(data.get("disturbance", []))
+    if "reference" in tables:
+        ref = _table(data.get("reference", {}), "reference")
+        _check_keys(ref, ("pitch", "yaw"), "reference.")
+        kw["reference_pitch"] = _parse_reference(ref.get("pitch", {}), "reference.pitch")
+        kw["reference_yaw"] = _parse_reference(ref.get("yaw", {}), "reference.yaw")
     folder = None if folder is None else Path(folder)
-    kw["controller"] = _parse_controller(data.get("controller", {}), folder)
-    kw["sensor"] = _parse_sensor(data.get("sensor", {}))
-    kw["actuator"] = _parse_actuator(data.get("actuator", {}))
-    return Scenario(**kw)
+    if "controller" in tables:
+        kw["controller"] = _parse_controller(data.get("controller", {}), folder)
+    if "sensor" in tables:
+        kw["sensor"] = _parse_sensor(data.get("sensor", {}))
+    if "actuator" in tables:
+        kw["actuator"] = _parse_actuator(data.get("actuator", {}))
+    return kw
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:

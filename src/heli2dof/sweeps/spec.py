@@ -13,6 +13,7 @@ scenario rule applies to every run. The random values of run ``i`` depend only o
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -24,7 +25,16 @@ from typing import Any
 
 import numpy as np
 
-from heli2dof.scenario import Scenario, ScenarioError, did_you_mean, parse_scenario, read_toml
+from heli2dof.scenario import (
+    TABLES,
+    TOP_KEYS,
+    Scenario,
+    ScenarioError,
+    did_you_mean,
+    parse_scenario,
+    read_toml,
+    scenario_parts,
+)
 
 EXAMPLE = """\
 base = "NAME-or-path.toml"   # a shipped scenario name or a path (relative to this file)
@@ -329,10 +339,37 @@ class SweepSpec:
         return values
 
     def scenario(self, values: Mapping[str, Any], name: str | None = None) -> Scenario:
-        """The base scenario with ``values`` set, validated."""
-        return parse_scenario(
-            with_values(self.base, values), name=name or self.base_name, folder=self.base_folder
-        )
+        """The base scenario with ``values`` set, validated.
+
+        The same scenario, and the same error, as :func:`~heli2dof.scenario.parse_scenario`
+        of the base's TOML with ``values`` set, for a fraction of its cost: when neither the
+        base file nor a value spells a dotted key, only the tables of the scenario that
+        ``values`` change are parsed again (:func:`~heli2dof.scenario.scenario_parts`);
+        every :class:`~heli2dof.scenario.Scenario` rule is still checked on the whole.
+        """
+        data = with_values(self.base, values)
+        name = name or self.base_name
+        tables = {key.split(".", 1)[0].split("[", 1)[0] for key in values}
+        if (
+            self._base_parts is None
+            or not tables <= _TOP_KEYS
+            or not all(map(_plain, values.values()))
+        ):
+            return parse_scenario(data, name=name, folder=self.base_folder)
+        parts = scenario_parts(data, name, self.base_folder, tables.intersection(TABLES))
+        return Scenario(**{**self._base_parts, **parts})
+
+    @functools.cached_property
+    def _base_parts(self) -> dict[str, Any] | None:
+        """The base scenario's :class:`Scenario` arguments, or ``None`` when its file spells
+        a dotted key (which every run's file must then nest again, as the base's did) or
+        is invalid (a spec built by hand: each run then reports its own first error)."""
+        if not _plain(self.base):
+            return None
+        try:
+            return scenario_parts(self.base, self.base_name, self.base_folder)
+        except ScenarioError:
+            return None
 
     def run_scenario(self, run: int) -> Scenario:
         """The validated scenario of run ``run``; a :class:`ScenarioError` names the run."""
@@ -346,6 +383,19 @@ class SweepSpec:
     def scenarios(self, runs: Iterable[int]) -> list[Scenario]:
         """The validated scenarios of ``runs`` (see :meth:`run_scenario`)."""
         return [self.run_scenario(run) for run in runs]
+
+
+_TOP_KEYS = frozenset(TOP_KEYS)
+
+
+def _plain(value: Any) -> bool:
+    """Whether ``value`` reads the same through :func:`~heli2dof.scenario.nest_dotted_keys`:
+    no table in it has a dotted key, and it is not a table itself unless a plain one."""
+    if isinstance(value, dict):
+        return all("." not in key and _plain(v) for key, v in value.items())
+    if isinstance(value, list):
+        return all(_plain(v) for v in value)
+    return True
 
 
 def _parse_grid(table: Any) -> tuple[tuple[str, tuple[Any, ...]], ...]:
