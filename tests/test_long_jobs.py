@@ -111,6 +111,42 @@ def test_memory_does_not_grow_with_the_chunks_run(tmp_path: Path) -> None:
     assert grown < 50_000, grown
 
 
+def test_overlapped_chunks_are_the_chunks_run_in_turn(tmp_path: Path) -> None:
+    """The local back end runs a chunk's loop while it collects the one before: the
+    chunks, their order and every metric are those of running each chunk alone."""
+    spec = load_sweep(huge(tmp_path, samples=23))
+    pipelined = list(runner.local_backend(lazy_work(spec, [range(23)], 5, True), True, 2))
+    alone = [run_chunk(r, s, True, workers=1) for r, s in lazy_work(spec, [range(23)], 5, True)]
+    assert (
+        [c.runs for c in pipelined]
+        == [c.runs for c in alone]
+        == [list(range(i, min(i + 5, 23))) for i in range(0, 23, 5)]
+    )
+    for a, b in zip(pipelined, alone, strict=True):
+        assert a.metrics == b.metrics and a.errors == b.errors
+        for ta, tb in zip(a.trajectories, b.trajectories, strict=True):
+            assert all(np.array_equal(ta[k], tb[k], equal_nan=True) for k in tb)
+
+
+def test_a_failing_chunk_stops_the_overlapped_back_end(tmp_path: Path, monkeypatch) -> None:
+    """An error in a chunk's loop reaches the caller after the chunks before it."""
+    spec = load_sweep(huge(tmp_path, samples=20))
+    real = runner.simulate_many
+
+    def failing(scenarios, *args):
+        if len(calls) == 2:
+            raise RuntimeError("the third chunk fails")
+        calls.append(1)
+        return real(scenarios, *args)
+
+    calls: list[int] = []
+    monkeypatch.setattr(runner, "simulate_many", failing)
+    results = runner.local_backend(lazy_work(spec, [range(20)], 5, False), False, 2)
+    assert [next(results).runs[0], next(results).runs[0]] == [0, 5]
+    with pytest.raises(RuntimeError, match="third chunk"):
+        next(results)
+
+
 def test_pending_runs_skip_done_ranges_and_chunks_never_span_them() -> None:
     done = [range(0, 5), range(8, 9), range(12, 20)]
     assert list(pending_ranges(done, 25)) == [range(5, 8), range(9, 12), range(20, 25)]

@@ -19,6 +19,7 @@ import functools
 import json
 import os
 from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,7 +32,7 @@ from heli2dof.engine.result import CSV_COLUMNS, SimulationResult
 from heli2dof.outputs import OutputError, check_path, check_writable, warning
 from heli2dof.scenario import Scenario
 from heli2dof.sweeps import DEFAULT_CHUNK
-from heli2dof.sweeps.batch import simulate_many
+from heli2dof.sweeps.batch import default_workers, simulate_many
 from heli2dof.sweeps.spec import SweepSpec, flatten_keys
 
 MANIFEST = "sweep.json"
@@ -77,7 +78,13 @@ def run_chunk(
     A run whose controller class fails has its error message in ``errors`` and no
     metrics (``{}``) or trajectory (``None``).
     """
-    results = simulate_many(scenarios, workers=workers, keep_errors=True)
+    return chunk_result(runs, simulate_many(scenarios, workers, keep_errors=True), trajectories)
+
+
+def chunk_result(
+    runs: Sequence[int], results: Sequence[SimulationResult | Exception], trajectories: bool
+) -> ChunkResult:
+    """A chunk's :class:`ChunkResult` from its runs' results (or their controllers' errors)."""
     metrics, tables, errors = [], [], []
     for r in results:
         failed = isinstance(r, Exception)
@@ -156,9 +163,39 @@ def lazy_work(
 
 
 def local_backend(work: Work, trajectories: bool, workers: int | None) -> Iterator[ChunkResult]:
-    """Run chunks one after the other, each on all local cores."""
-    for runs, scenarios in work:
-        yield run_chunk(runs, scenarios, trajectories, workers)
+    """Run chunks one after the other, each on all local cores.
+
+    The compiled parallel loop runs without the GIL, so while one chunk is in it (in a
+    thread of its own), this thread takes the metrics of the chunk before, the caller
+    writes its part file, and the next chunk's scenarios are built: that Python work no
+    longer waits for the loop, nor the loop for it. Two chunks are then in memory at
+    once. With one thread (``workers=1`` or one core) the chunks run here, in turn.
+    """
+    if (workers or default_workers()) == 1:
+        for runs, scenarios in work:
+            yield run_chunk(runs, scenarios, trajectories, workers)
+        return
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="heli2dof-batch")
+    chunks = iter(work)
+    running = None  # (runs, future) of the chunk in the compiled loop
+    try:
+        while True:
+            try:
+                runs, scenarios = next(chunks)
+            except StopIteration:
+                break
+            except Exception:  # a bad run's scenario: the chunk before it is still written
+                if running is not None:
+                    yield chunk_result(running[0], running[1].result(), trajectories)
+                raise
+            following = (runs, pool.submit(simulate_many, scenarios, workers, True))
+            if running is not None:
+                yield chunk_result(running[0], running[1].result(), trajectories)
+            running = following
+        if running is not None:
+            yield chunk_result(running[0], running[1].result(), trajectories)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _column(values: list[Any], type_: pa.DataType | None = None) -> pa.Array:
