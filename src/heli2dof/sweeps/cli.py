@@ -155,7 +155,6 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from heli2dof.sweeps.dask_backend import DaskError
     from heli2dof.sweeps.runner import RUNS, plan_sweep, run_sweep
     from heli2dof.sweeps.spec import load_sweep
-    from heli2dof.sweeps.summary import is_success, read_table, settings, summary_markdown
 
     t0 = time.perf_counter()
     spec = load_sweep(args.sweep)
@@ -193,6 +192,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             )
         except DaskError as exc:
             raise UsageError(f"{option}: {exc}") from None
+    from heli2dof.sweeps.summary import is_success, read_table, settings, summary_markdown
+
     with staged_entries(args.out) as stage:
         folder.write_runs(stage / RUNS)
         table = read_table(stage / RUNS, spec)

@@ -22,11 +22,9 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.parquet as pq
 
 from heli2dof.engine.result import CSV_COLUMNS, SimulationResult
 from heli2dof.outputs import OutputError, check_path, check_writable, warning
@@ -34,6 +32,12 @@ from heli2dof.scenario import Scenario
 from heli2dof.sweeps import DEFAULT_CHUNK
 from heli2dof.sweeps.batch import default_workers, simulate_many
 from heli2dof.sweeps.spec import SweepSpec, flatten_keys
+
+if TYPE_CHECKING:
+    import pyarrow as pa
+
+# pyarrow (30 ms to import) is imported where it is used: a sweep's first chunk starts
+# without it, and it loads while that chunk runs.
 
 MANIFEST = "sweep.json"
 PARTS = "parts"
@@ -107,6 +111,8 @@ def metric_columns() -> dict[str, pa.DataType]:
     Taken from the metrics of a one-sample result, so that a chunk whose runs all
     failed has the same columns as any other.
     """
+    import pyarrow as pa
+
     from heli2dof.metrics import run_metrics
 
     one = SimulationResult(
@@ -200,6 +206,8 @@ def local_backend(work: Work, trajectories: bool, workers: int | None) -> Iterat
 
 def _column(values: list[Any], type_: pa.DataType | None = None) -> pa.Array:
     """An Arrow column; a column of nothing but nulls is float64 (a metric never set)."""
+    import pyarrow as pa
+
     array = pa.array(values, type=type_)
     return array.cast(pa.float64()) if pa.types.is_null(array.type) else array
 
@@ -306,6 +314,9 @@ class SweepFolder:
         with ``repair`` such a part is deleted with a warning, and its runs are run
         again.
         """
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
         try:
             runs = pq.read_table(part, columns=["run"]).column("run").to_numpy()
         except (OSError, ValueError, KeyError, pa.ArrowException) as exc:
@@ -343,6 +354,8 @@ class SweepFolder:
 
     def rows(self, result: ChunkResult) -> pa.Table:
         """A chunk's rows: ``run``, the varied keys, ``seed``, then the metrics."""
+        import pyarrow as pa
+
         spec = self.spec
         values = [spec.run_values(r) for r in result.runs]
         columns: dict[str, pa.Array] = {"run": pa.array(result.runs, pa.int64())}
@@ -365,6 +378,9 @@ class SweepFolder:
         OutputError
             When a file cannot be written (a full disk): the chunk's runs are not done.
         """
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
         part = self.out / PARTS / f"part-{result.runs[0]:07d}.parquet"
         table = self.rows(result)
         try:
@@ -392,6 +408,8 @@ class SweepFolder:
         OutputError
             When the parts do not hold every run of the sweep exactly once.
         """
+        import pyarrow.parquet as pq
+
         expected, in_order = 0, True
         writer = None
         try:
