@@ -133,11 +133,11 @@ def test_a_failing_chunk_stops_the_overlapped_back_end(tmp_path: Path, monkeypat
     spec = load_sweep(huge(tmp_path, samples=20))
     real = runner.simulate_many
 
-    def failing(scenarios, *args):
+    def failing(scenarios, *args, **kwargs):
         if len(calls) == 2:
             raise RuntimeError("the third chunk fails")
         calls.append(1)
-        return real(scenarios, *args)
+        return real(scenarios, *args, **kwargs)
 
     calls: list[int] = []
     monkeypatch.setattr(runner, "simulate_many", failing)
