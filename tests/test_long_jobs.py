@@ -131,16 +131,16 @@ def test_overlapped_chunks_are_the_chunks_run_in_turn(tmp_path: Path) -> None:
 def test_a_failing_chunk_stops_the_overlapped_back_end(tmp_path: Path, monkeypatch) -> None:
     """An error in a chunk's loop reaches the caller after the chunks before it."""
     spec = load_sweep(huge(tmp_path, samples=20))
-    real = runner.simulate_many
-
-    def failing(scenarios, *args, **kwargs):
-        if len(calls) == 2:
-            raise RuntimeError("the third chunk fails")
-        calls.append(1)
-        return real(scenarios, *args, **kwargs)
-
     calls: list[int] = []
-    monkeypatch.setattr(runner, "simulate_many", failing)
+
+    class Failing(runner.Batch):
+        def run(self) -> None:
+            if len(calls) == 2:
+                raise RuntimeError("the third chunk fails")
+            calls.append(1)
+            super().run()
+
+    monkeypatch.setattr(runner, "Batch", Failing)
     results = runner.local_backend(lazy_work(spec, [range(20)], 5, False), False, 2)
     assert [next(results).runs[0], next(results).runs[0]] == [0, 5]
     with pytest.raises(RuntimeError, match="third chunk"):

@@ -11,7 +11,7 @@ result is bitwise identical to :func:`heli2dof.simulate` of the same scenario.
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -166,64 +166,108 @@ def simulate_many(
         One per scenario, in order, bitwise identical to
         :func:`heli2dof.simulate` of each.
     """
-    if workers is not None and (
-        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
-    ):
-        raise ValueError(f"workers must be a positive whole number or None (got {workers!r})")
-    if isinstance(scenarios, Scenario | Mapping | str | Path):
-        raise TypeError(
-            "simulate_many takes an iterable of heli2dof.Scenario (for one scenario, "
-            f"use heli2dof.simulate), not {type(scenarios).__name__}"
+    batch = Batch(scenarios, workers, keep_errors)
+    batch.run()
+    return batch.results()
+
+
+class Batch:
+    """:func:`simulate_many` in three steps, so that the compiled loop can run in
+    another thread while this one does Python work (a sweep's chunk after chunk).
+
+    Building a batch does the work before the loop (the runs of controller classes,
+    each other run's kernel inputs, stacked and padded); :meth:`run` runs the compiled
+    parallel loop, which holds no GIL (or, with one thread, the runs in turn through
+    :func:`heli2dof.simulate`); :meth:`results` wraps the outputs. The parameters are
+    those of :func:`simulate_many`.
+    """
+
+    def __init__(
+        self, scenarios: Iterable[Scenario], workers: int | None = None, keep_errors: bool = False
+    ) -> None:
+        if workers is not None and (
+            isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+        ):
+            raise ValueError(f"workers must be a positive whole number or None (got {workers!r})")
+        if isinstance(scenarios, Scenario | Mapping | str | Path):
+            raise TypeError(
+                "simulate_many takes an iterable of heli2dof.Scenario (for one scenario, "
+                f"use heli2dof.simulate), not {type(scenarios).__name__}"
+            )
+        self.scenarios = [require_scenario(s, "simulate_many") for s in scenarios]
+        self._results: list[Any] = [None] * len(self.scenarios)
+        compiled = []
+        for i, s in enumerate(self.scenarios):
+            if s.controller.is_class:  # called from Python every sample: run here, now
+                try:
+                    self._results[i] = simulate(s)
+                except ControllerError as exc:
+                    if not keep_errors:
+                        raise
+                    self._results[i] = exc
+            else:
+                compiled.append(i)
+        self._n_threads = min(
+            workers or default_workers(), numba.config.NUMBA_NUM_THREADS, len(compiled)
         )
-    scenarios = [require_scenario(s, "simulate_many") for s in scenarios]
-    results: list[Any] = [None] * len(scenarios)
-    compiled = []
-    for i, s in enumerate(scenarios):
-        if s.controller.is_class:
-            try:
-                results[i] = simulate(s)
-            except ControllerError as exc:
-                if not keep_errors:
-                    raise
-                results[i] = exc
-        else:
-            compiled.append(i)
-    n_threads = min(workers or default_workers(), numba.config.NUMBA_NUM_THREADS, len(compiled))
-    if n_threads <= 1:
-        for i in compiled:
-            results[i] = simulate(scenarios[i])
-        return results
-    inputs = {i: kernel_inputs(scenarios[i]) for i in compiled}
-    by_length: dict[int, list[int]] = {}
-    for i, inp in inputs.items():
-        by_length.setdefault(inp.refs.shape[0], []).append(i)
-    previous = numba.get_num_threads()
-    numba.set_num_threads(n_threads)
-    try:
-        for group in by_length.values():
-            batch = _run_group([inputs[i] for i in group])
-            for i, (outputs, n_rows, div_step) in zip(group, batch, strict=True):
-                results[i] = SimulationResult.from_kernel(
-                    scenarios[i], inputs[i].refs, outputs, n_rows, div_step
+        self._in_turn = compiled if self._n_threads <= 1 else []
+        self._groups: list[_Group] = []
+        if self._n_threads > 1:
+            inputs = {i: kernel_inputs(self.scenarios[i]) for i in compiled}
+            by_length: dict[int, list[int]] = {}
+            for i, inp in inputs.items():
+                by_length.setdefault(inp.refs.shape[0], []).append(i)
+            self._groups = [
+                _Group(group, [inputs[i] for i in group]) for group in by_length.values()
+            ]
+
+    def run(self) -> None:
+        """Run the compiled loop (which releases the GIL while it runs), or the runs in turn."""
+        for i in self._in_turn:
+            self._results[i] = simulate(self.scenarios[i])
+        if not self._groups:
+            return
+        previous = numba.get_num_threads()  # numba's thread count is this thread's own
+        numba.set_num_threads(self._n_threads)
+        try:
+            for group in self._groups:
+                group.run()
+        finally:
+            numba.set_num_threads(previous)
+
+    def results(self) -> list[SimulationResult | ControllerError]:
+        """Each scenario's result (or its controller's error), in order, after :meth:`run`."""
+        for group in self._groups:
+            for i, refs, outputs, n_rows, div_step in group.results():
+                self._results[i] = SimulationResult.from_kernel(
+                    self.scenarios[i], refs, outputs, n_rows, div_step
                 )
-    finally:
-        numba.set_num_threads(previous)
-    return results
+        return self._results
 
 
-def _run_group(inputs: Sequence[KernelInputs]) -> list[tuple[tuple[np.ndarray, ...], int, int]]:
-    """Run kernel inputs of one run length through :func:`run_batch`.
+class _Group:
+    """Runs of one length, stacked for :func:`run_batch`.
 
     Runs are grouped by length so that padding never multiplies the memory of a
     batch that mixes short and long runs.
     """
-    args = _stack_inputs(inputs)
-    n_max = int(args[0].max())
-    outputs = [np.zeros((len(inputs), *a.shape), a.dtype) for a in allocate_outputs(n_max)]
-    status = np.zeros((len(inputs), 2), dtype=np.int64)
-    with numba.parallel_chunksize(1):  # runs of unequal cost: hand them out one by one
-        run_batch(*args, *outputs, status)
-    return [
-        (tuple(o[b] for o in outputs), int(status[b, 0]), int(status[b, 1]))
-        for b in range(len(inputs))
-    ]
+
+    def __init__(self, runs: list[int], inputs: Sequence[KernelInputs]) -> None:
+        self.runs = runs
+        self.refs = [inp.refs for inp in inputs]  # a result keeps its own references
+        self.args: list[np.ndarray] | None = _stack_inputs(inputs)
+        n_max = int(self.args[0].max())
+        self.outputs = [np.zeros((len(inputs), *a.shape), a.dtype) for a in allocate_outputs(n_max)]
+        self.status = np.zeros((len(inputs), 2), dtype=np.int64)
+
+    def run(self) -> None:
+        """The compiled parallel loop over the group's runs; the stacked inputs are then freed."""
+        with numba.parallel_chunksize(1):  # runs of unequal cost: hand them out one by one
+            run_batch(*self.args, *self.outputs, self.status)
+        self.args = None
+
+    def results(self) -> Iterator[tuple[int, np.ndarray, tuple[np.ndarray, ...], int, int]]:
+        """``(scenario index, references, outputs, n_rows, diverged_step)`` of each run."""
+        for b, i in enumerate(self.runs):
+            outputs = tuple(o[b] for o in self.outputs)
+            yield i, self.refs[b], outputs, int(self.status[b, 0]), int(self.status[b, 1])

@@ -30,7 +30,7 @@ from heli2dof.engine.result import CSV_COLUMNS, SimulationResult
 from heli2dof.outputs import OutputError, check_path, check_writable, warning
 from heli2dof.scenario import Scenario
 from heli2dof.sweeps import DEFAULT_CHUNK
-from heli2dof.sweeps.batch import default_workers, simulate_many
+from heli2dof.sweeps.batch import Batch, default_workers, simulate_many
 from heli2dof.sweeps.spec import SweepSpec, flatten_keys
 
 if TYPE_CHECKING:
@@ -173,9 +173,10 @@ def local_backend(work: Work, trajectories: bool, workers: int | None) -> Iterat
 
     The compiled parallel loop runs without the GIL, so while one chunk is in it (in a
     thread of its own), this thread takes the metrics of the chunk before, the caller
-    writes its part file, and the next chunk's scenarios are built: that Python work no
-    longer waits for the loop, nor the loop for it. Two chunks are then in memory at
-    once. With one thread (``workers=1`` or one core) the chunks run here, in turn.
+    writes its part file, and the next chunk's scenarios and kernel inputs are built
+    (:class:`~heli2dof.sweeps.batch.Batch`): that Python work no longer waits for the
+    loop, nor the loop for it. Two chunks are then in memory at once. With one thread
+    (``workers=1`` or one core) the chunks run here, in turn.
     """
     if (workers or default_workers()) == 1:
         for runs, scenarios in work:
@@ -183,23 +184,30 @@ def local_backend(work: Work, trajectories: bool, workers: int | None) -> Iterat
         return
     pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="heli2dof-batch")
     chunks = iter(work)
-    running = None  # (runs, future) of the chunk in the compiled loop
+    running = None  # (runs, batch, future) of the chunk in the compiled loop
+
+    def finished() -> ChunkResult:
+        runs, batch, future = running
+        future.result()
+        return chunk_result(runs, batch.results(), trajectories)
+
     try:
         while True:
             try:
                 runs, scenarios = next(chunks)
+                batch = Batch(scenarios, workers, keep_errors=True)
             except StopIteration:
                 break
             except Exception:  # a bad run's scenario: the chunk before it is still written
                 if running is not None:
-                    yield chunk_result(running[0], running[1].result(), trajectories)
+                    yield finished()
                 raise
-            following = (runs, pool.submit(simulate_many, scenarios, workers, True))
+            following = (runs, batch, pool.submit(batch.run))
             if running is not None:
-                yield chunk_result(running[0], running[1].result(), trajectories)
+                yield finished()
             running = following
         if running is not None:
-            yield chunk_result(running[0], running[1].result(), trajectories)
+            yield finished()
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
 
