@@ -144,9 +144,14 @@ def kernel_inputs(scenario: Scenario) -> KernelInputs:
     )
 
 
-def allocate_outputs(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Output arrays of :func:`~heli2dof.engine.kernel.run_samples` for ``n`` samples."""
-    return np.empty((n, 4)), np.empty((n, 2)), np.empty((n, 2)), np.zeros((n, 2), dtype=np.bool_)
+def allocate_outputs(
+    n: int, runs: tuple[int, ...] = ()
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Output arrays of :func:`~heli2dof.engine.kernel.run_samples` for ``n`` samples
+    (with leading axes ``runs`` for a batch). The kernel writes every element of a
+    sample it runs, except the clipping flags, which start false."""
+    x, v, mass = np.empty((*runs, n, 4)), np.empty((*runs, n, 2)), np.empty((*runs, n, 2))
+    return x, v, mass, np.zeros((*runs, n, 2), dtype=np.bool_)
 
 
 def require_scenario(scenario: object, what: str = "simulate") -> Scenario:

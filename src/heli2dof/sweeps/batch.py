@@ -257,7 +257,7 @@ class _Group:
         self.refs = [inp.refs for inp in inputs]  # a result keeps its own references
         self.args: list[np.ndarray] | None = _stack_inputs(inputs)
         n_max = int(self.args[0].max())
-        self.outputs = [np.zeros((len(inputs), *a.shape), a.dtype) for a in allocate_outputs(n_max)]
+        self.outputs = allocate_outputs(n_max, (len(inputs),))
         self.status = np.zeros((len(inputs), 2), dtype=np.int64)
 
     def run(self) -> None:
