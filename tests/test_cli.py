@@ -238,3 +238,24 @@ def test_out_under_a_file_names_the_file(tmp_path) -> None:
     assert proc.returncode == 2 and len(proc.stderr.splitlines()) == 1
     assert f"{tmp_path / 'notes'} is a file, not a folder" in proc.stderr
     assert (tmp_path / "notes").read_text() == "keep me"
+
+
+def test_the_console_script_is_main_then_a_frozen_collector(monkeypatch, capsys) -> None:
+    """``heli2dof`` returns main's exit code, its objects frozen out of the collector
+    (so that the interpreter's exit does not walk them)."""
+    import gc
+
+    from heli2dof.cli import run
+
+    monkeypatch.setattr(sys, "argv", ["heli2dof", "scenarios"])
+    try:
+        assert run() == 0
+        assert gc.get_freeze_count() > 0
+    finally:
+        gc.unfreeze()
+    assert "fig12_aibs_mass" in capsys.readouterr().out
+    monkeypatch.setattr(sys, "argv", ["heli2dof", "run"])
+    try:
+        assert run() == 2  # a usage error: its code, as main returns it
+    finally:
+        gc.unfreeze()

@@ -2,6 +2,6 @@
 
 import sys
 
-from heli2dof.cli import main
+from heli2dof.cli import run
 
-sys.exit(main())
+sys.exit(run())

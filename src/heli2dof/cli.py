@@ -10,6 +10,7 @@ each module has ``register(subparsers)`` that adds its parser and sets
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import json
 import signal
@@ -167,6 +168,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _interrupted(stop)
     except KeyboardInterrupt as exc:
         return _interrupted(exc)
+
+
+def run() -> int:
+    """The ``heli2dof`` console script and ``python -m heli2dof``: :func:`main`, for a
+    process that then ends.
+
+    Before returning its exit code it freezes every object out of the garbage collector
+    (:func:`gc.freeze`): the interpreter's last collections at exit walk numba's whole
+    object graph, 0.1 s at the end of every command that ran a compiled function, and an
+    ending process needs none of them (atexit handlers, open files' ``with`` blocks and
+    other finalizers run as before).
+    """
+    code = main()
+    gc.freeze()
+    return code
 
 
 def _interruption(exc: BaseException) -> KeyboardInterrupt | None:
