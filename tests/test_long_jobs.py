@@ -16,6 +16,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from heli2dof import parse_scenario
+from heli2dof import scenario as scenario_module
 from heli2dof.cli import main
 from heli2dof.outputs import OutputError
 from heli2dof.scenario import MAX_PLANT_STEPS, MAX_SAMPLES, ScenarioError
@@ -108,6 +109,42 @@ def test_memory_does_not_grow_with_the_chunks_run(tmp_path: Path) -> None:
         tracemalloc.stop()
     # 2000 more runs written; had their scenarios been kept, 2.6 kB each (5 MB)
     assert grown < 50_000, grown
+
+
+def test_overlapped_chunks_are_the_chunks_run_in_turn(tmp_path: Path) -> None:
+    """The local back end runs a chunk's loop while it collects the one before: the
+    chunks, their order and every metric are those of running each chunk alone."""
+    spec = load_sweep(huge(tmp_path, samples=23))
+    pipelined = list(runner.local_backend(lazy_work(spec, [range(23)], 5, True), True, 2))
+    alone = [run_chunk(r, s, True, workers=1) for r, s in lazy_work(spec, [range(23)], 5, True)]
+    assert (
+        [c.runs for c in pipelined]
+        == [c.runs for c in alone]
+        == [list(range(i, min(i + 5, 23))) for i in range(0, 23, 5)]
+    )
+    for a, b in zip(pipelined, alone, strict=True):
+        assert a.metrics == b.metrics and a.errors == b.errors
+        for ta, tb in zip(a.trajectories, b.trajectories, strict=True):
+            assert all(np.array_equal(ta[k], tb[k], equal_nan=True) for k in tb)
+
+
+def test_a_failing_chunk_stops_the_overlapped_back_end(tmp_path: Path, monkeypatch) -> None:
+    """An error in a chunk's loop reaches the caller after the chunks before it."""
+    spec = load_sweep(huge(tmp_path, samples=20))
+    calls: list[int] = []
+
+    class Failing(runner.Batch):
+        def run(self) -> None:
+            if len(calls) == 2:
+                raise RuntimeError("the third chunk fails")
+            calls.append(1)
+            super().run()
+
+    monkeypatch.setattr(runner, "Batch", Failing)
+    results = runner.local_backend(lazy_work(spec, [range(20)], 5, False), False, 2)
+    assert [next(results).runs[0], next(results).runs[0]] == [0, 5]
+    with pytest.raises(RuntimeError, match="third chunk"):
+        next(results)
 
 
 def test_pending_runs_skip_done_ranges_and_chunks_never_span_them() -> None:
@@ -364,11 +401,9 @@ def test_a_huge_grid_is_read_without_building_its_runs(tmp_path: Path, monkeypat
     masses = [float(m) for m in np.linspace(1.0, 2.5, 1000)]
     gammas = [float(g) for g in np.linspace(1.0, 20.0, 1000)]
     grid = {"plant.mass_kg": masses, "controller.adaptation.gamma": gammas}
-    built = []
-    real = parse_sweep.__globals__["parse_scenario"]
-    monkeypatch.setitem(
-        parse_sweep.__globals__, "parse_scenario", lambda *a, **k: built.append(1) or real(*a, **k)
-    )
+    built = []  # every Scenario built runs check_scenario, however it is made
+    real = scenario_module.check_scenario
+    monkeypatch.setattr(scenario_module, "check_scenario", lambda s: built.append(1) or real(s))
     spec = parse_sweep({"base": "base.toml", "samples": 10**4, "grid": grid}, huge(tmp_path).parent)
     assert spec.n_runs == 10**10 and len(built) == 1 + 2000
     assert spec.run_values(10**10 - 1) == {

@@ -11,7 +11,7 @@ result is bitwise identical to :func:`heli2dof.simulate` of the same scenario.
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -114,9 +114,10 @@ def _stack(arrays: Sequence[np.ndarray], fill: float | int = 0) -> np.ndarray:
     """Stack arrays along a new first axis, padding their first axis with ``fill``."""
     first = arrays[0]
     length = max(a.shape[0] for a in arrays) if first.ndim else 0
-    out = np.full((len(arrays), length, *first.shape[1:]), fill, dtype=first.dtype)
-    for i, a in enumerate(arrays):
+    out = np.empty((len(arrays), length, *first.shape[1:]), dtype=first.dtype)
+    for i, a in enumerate(arrays):  # each element written once (a chunk's arrays are MBs)
         out[i, : a.shape[0]] = a
+        out[i, a.shape[0] :] = fill
     return out
 
 
@@ -159,8 +160,9 @@ def simulate_many(
     workers : int, optional
         Threads of the compiled parallel loop; all local cores by default. With one
         (or one scenario) the runs go through :func:`heli2dof.simulate` in turn, which
-        is safe to call from many threads at once (a Dask worker's). Scenarios with a
-        controller class (called from Python every sample) run in turn in this thread.
+        is safe to call from many threads at once (a Dask worker's). A compiled
+        controller class (``compiled_law()``) runs in the parallel loop as the built-in
+        laws do; a class called from Python every sample runs in turn in this thread.
     keep_errors : bool
         Return the :class:`~heli2dof.controllers.interface.ControllerError` of a
         controller class that fails in its run's place, instead of raising it.
@@ -171,75 +173,151 @@ def simulate_many(
         One per scenario, in order, bitwise identical to
         :func:`heli2dof.simulate` of each.
     """
-    if workers is not None and (
-        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
-    ):
-        raise ValueError(f"workers must be a positive whole number or None (got {workers!r})")
-    if isinstance(scenarios, Scenario | Mapping | str | Path):
-        raise TypeError(
-            "simulate_many takes an iterable of heli2dof.Scenario (for one scenario, "
-            f"use heli2dof.simulate), not {type(scenarios).__name__}"
-        )
-    scenarios = [require_scenario(s, "simulate_many") for s in scenarios]
-    results: list[Any] = [None] * len(scenarios)
-    n_threads = min(workers or default_workers(), numba.config.NUMBA_NUM_THREADS)
-    laws: dict[int, CompiledLaw | None] = {}
-    serial = []
-    for i, s in enumerate(scenarios):
+    batch = Batch(scenarios, workers, keep_errors)
+    batch.run()
+    return batch.results()
+
+
+class Batch:
+    """:func:`simulate_many` in three steps, so that the compiled loop can run in
+    another thread while this one does Python work (a sweep's chunk after chunk).
+
+    Building a batch does the work before the loop (the runs of controller classes,
+    each other run's kernel inputs, stacked and padded); :meth:`run` runs the compiled
+    parallel loop, which holds no GIL (or, with one thread, the runs in turn through
+    :func:`heli2dof.simulate`); :meth:`results` wraps the outputs. The parameters are
+    those of :func:`simulate_many`.
+    """
+
+    def __init__(
+        self, scenarios: Iterable[Scenario], workers: int | None = None, keep_errors: bool = False
+    ) -> None:
+        if workers is not None and (
+            isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+        ):
+            raise ValueError(f"workers must be a positive whole number or None (got {workers!r})")
+        if isinstance(scenarios, Scenario | Mapping | str | Path):
+            raise TypeError(
+                "simulate_many takes an iterable of heli2dof.Scenario (for one scenario, "
+                f"use heli2dof.simulate), not {type(scenarios).__name__}"
+            )
+        self.scenarios = [require_scenario(s, "simulate_many") for s in scenarios]
+        self._results: list[Any] = [None] * len(self.scenarios)
+        self._keep_errors = keep_errors
+        n_threads = min(workers or default_workers(), numba.config.NUMBA_NUM_THREADS)
+        laws: dict[int, CompiledLaw | None] = {}  # the runs of compiled laws
+        for i, s in enumerate(self.scenarios):
+            try:
+                law = _compiled_law(s) if n_threads > 1 else None
+            except ControllerError as exc:
+                self._failed(i, exc)
+                continue
+            if law is not None or not s.controller.is_class:
+                laws[i] = law
+            else:  # a class called from Python every sample: run here, now
+                self._simulate(i)
+        self._n_threads = min(n_threads, len(laws))
+        self._in_turn = list(laws) if self._n_threads <= 1 else []
+        self._groups: list[_Group] = []
+        if self._n_threads > 1:
+            inputs = {i: kernel_inputs(self.scenarios[i], law) for i, law in laws.items()}
+            groups: dict[tuple, list[int]] = {}
+            for i, inp in inputs.items():
+                shape = (inp.law, inp.refs.shape[0], inp.params.size, inp.state.size)
+                groups.setdefault(shape, []).append(i)
+            self._groups = [
+                _Group(
+                    group,
+                    [inputs[i] for i in group],
+                    [_signal_names(self.scenarios[i], laws[i]) for i in group],
+                )
+                for group in groups.values()
+            ]
+
+    def _failed(self, i: int, exc: ControllerError) -> None:
+        if not self._keep_errors:
+            raise exc
+        self._results[i] = exc
+
+    def _simulate(self, i: int) -> None:
         try:
-            law = _compiled_law(s) if n_threads > 1 else None
+            self._results[i] = simulate(self.scenarios[i])
         except ControllerError as exc:
-            if not keep_errors:
-                raise
-            results[i] = exc
-            continue
-        if n_threads > 1 and (law is not None or not s.controller.is_class):
-            laws[i] = law
-        else:  # one thread, or a controller class called from Python
-            serial.append(i)
-    if len(laws) <= 1:
-        serial = sorted(serial + list(laws))
-        laws = {}
-    for i in serial:
+            self._failed(i, exc)
+
+    def run(self) -> None:
+        """Run the compiled loop (which releases the GIL while it runs), or the runs in turn."""
+        for i in self._in_turn:
+            self._simulate(i)
+        if not self._groups:
+            return
+        previous = numba.get_num_threads()  # numba's thread count is this thread's own
+        numba.set_num_threads(self._n_threads)
         try:
-            results[i] = simulate(scenarios[i])
-        except ControllerError as exc:
-            if not keep_errors:
-                raise
-            results[i] = exc
-    if not laws:
-        return results
-    inputs = {i: kernel_inputs(scenarios[i], law) for i, law in laws.items()}
-    groups: dict[tuple, list[int]] = {}
-    for i, inp in inputs.items():
-        shape = (inp.law, inp.refs.shape[0], inp.params.size, inp.state.size)
-        groups.setdefault(shape, []).append(i)
-    previous = numba.get_num_threads()
-    numba.set_num_threads(min(n_threads, len(inputs)))
-    try:
-        for group in groups.values():
-            batch = _run_group([inputs[i] for i in group])
-            for i, (outputs, signals, n_rows, div_step, bad) in zip(group, batch, strict=True):
-                s = scenarios[i]
+            for group in self._groups:
+                group.run()
+        finally:
+            numba.set_num_threads(previous)
+
+    def results(self) -> list[SimulationResult | ControllerError]:
+        """Each scenario's result (or its controller's error), in order, after :meth:`run`."""
+        for group in self._groups:
+            for i, refs, outputs, signals, (n_rows, div_step, bad) in group.results():
+                s = self.scenarios[i]
                 if bad >= 0:
-                    exc = ControllerError(
-                        f"controller {controller_label(s)}: step at t = "
-                        f"{bad * s.sample_time_s:.6g} s returned non-finite voltages"
+                    self._failed(
+                        i,
+                        ControllerError(
+                            f"controller {controller_label(s)}: step at t = "
+                            f"{bad * s.sample_time_s:.6g} s returned non-finite voltages"
+                        ),
                     )
-                    if not keep_errors:
-                        raise exc
-                    results[i] = exc
                     continue
-                law = laws[i]
-                names = law.signal_names if law is not None else _pair_signals(s)
-                table = signals[:n_rows]
-                results[i] = SimulationResult.from_kernel(
-                    s, inputs[i].refs, outputs, n_rows, div_step,
-                    {name: table[:, j] for j, name in enumerate(names)},
-                )  # fmt: skip
-    finally:
-        numba.set_num_threads(previous)
-    return results
+                self._results[i] = SimulationResult.from_kernel(
+                    s, refs, outputs, n_rows, div_step, signals(n_rows)
+                )
+        return self._results
+
+
+class _Group:
+    """Runs of one compiled law and one length, stacked for :func:`run_batch`.
+
+    Runs are grouped by length so that padding never multiplies the memory of a
+    batch that mixes short and long runs.
+    """
+
+    def __init__(
+        self, runs: list[int], inputs: Sequence[KernelInputs], names: list[tuple[str, ...]]
+    ) -> None:
+        self.runs, self.names = runs, names
+        self.refs = [inp.refs for inp in inputs]  # a result keeps its own references
+        self.args: list[np.ndarray] | None = _stack_inputs(inputs)
+        self.signals = self.args[_SIGNALS]  # the loop fills each run's rows
+        n_max = int(self.args[0].max())
+        self.outputs = allocate_outputs(n_max, (len(inputs),))
+        self.status = np.zeros((len(inputs), 3), dtype=np.int64)
+
+    def run(self) -> None:
+        """The compiled parallel loop over the group's runs; the stacked inputs are then freed."""
+        with numba.parallel_chunksize(1):  # runs of unequal cost: hand them out one by one
+            run_batch(*self.args, *self.outputs, self.status)
+        self.args = None
+
+    def results(self) -> Iterator[tuple[int, np.ndarray, tuple[np.ndarray, ...], Any, tuple]]:
+        """``(scenario index, references, outputs, signals(n_rows), (n_rows, diverged_step,
+        bad_sample))`` of each run."""
+        for b, i in enumerate(self.runs):
+            outputs = tuple(o[b] for o in self.outputs)
+            table, names = self.signals[b], self.names[b]
+
+            def signals(n: int, table=table, names=names) -> dict[str, np.ndarray]:
+                return {name: table[:n, j] for j, name in enumerate(names)}
+
+            yield i, self.refs[b], outputs, signals, tuple(int(v) for v in self.status[b])
+
+
+_SIGNALS = 3 + KernelInputs._fields.index("signals")
+"""Index of the stacked signals among :func:`run_batch`'s arguments (after the lengths)."""
 
 
 def _compiled_law(scenario: Scenario) -> CompiledLaw | None:
@@ -250,27 +328,7 @@ def _compiled_law(scenario: Scenario) -> CompiledLaw | None:
     return compiled_law_of(build_controller(scenario), controller_label(scenario))
 
 
-def _pair_signals(scenario: Scenario) -> tuple[str, ...]:
+def _signal_names(scenario: Scenario, law: CompiledLaw | None) -> tuple[str, ...]:
+    if law is not None:
+        return law.signal_names
     return pair_signal_names(scenario.controller.pitch, scenario.controller.yaw)
-
-
-def _run_group(
-    inputs: Sequence[KernelInputs],
-) -> list[tuple[tuple[np.ndarray, ...], np.ndarray, int, int, int]]:
-    """Run kernel inputs of one law and run length through :func:`run_batch`.
-
-    Runs are grouped by length so that padding never multiplies the memory of a
-    batch that mixes short and long runs. Returns each run's outputs, signals and
-    ``(n_rows, diverged_step, bad_sample)``.
-    """
-    args = _stack_inputs(inputs)
-    n_max = int(args[0].max())
-    outputs = [np.zeros((len(inputs), *a.shape), a.dtype) for a in allocate_outputs(n_max)]
-    status = np.zeros((len(inputs), 3), dtype=np.int64)
-    with numba.parallel_chunksize(1):  # runs of unequal cost: hand them out one by one
-        run_batch(*args, *outputs, status)
-    signals = args[3 + KernelInputs._fields.index("signals")]
-    return [
-        (tuple(o[b] for o in outputs), signals[b], *(int(v) for v in status[b]))
-        for b in range(len(inputs))
-    ]

@@ -60,7 +60,11 @@ def _progress(enabled: bool, label: str = "runs"):
     """A rich progress bar (runs done, rate, time left) on stderr; yields (start, advance).
 
     A tuning may stop before its last generation: its bar then ends short of the total.
+    Disabled (``--quiet``), it does not import rich (20 ms of a sweep's start).
     """
+    if not enabled:
+        yield (lambda total, done: None), (lambda n: None)
+        return
     from rich.console import Console
     from rich.progress import (
         BarColumn,
@@ -80,7 +84,6 @@ def _progress(enabled: bool, label: str = "runs"):
         TextColumn("left"),
         TimeRemainingColumn(),
         console=Console(stderr=True),
-        disable=not enabled,
     )
     task = None
     t0 = time.perf_counter()
@@ -152,7 +155,6 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from heli2dof.sweeps.dask_backend import DaskError
     from heli2dof.sweeps.runner import RUNS, plan_sweep, run_sweep
     from heli2dof.sweeps.spec import load_sweep
-    from heli2dof.sweeps.summary import is_success, read_table, settings, summary_markdown
 
     t0 = time.perf_counter()
     spec = load_sweep(args.sweep)
@@ -190,6 +192,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             )
         except DaskError as exc:
             raise UsageError(f"{option}: {exc}") from None
+    from heli2dof.sweeps.summary import is_success, read_table, settings, summary_markdown
+
     with staged_entries(args.out) as stage:
         folder.write_runs(stage / RUNS)
         table = read_table(stage / RUNS, spec)

@@ -19,20 +19,25 @@ import functools
 import json
 import os
 from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.parquet as pq
 
 from heli2dof.engine.result import CSV_COLUMNS, SimulationResult
 from heli2dof.outputs import OutputError, check_path, check_writable, warning
 from heli2dof.scenario import Scenario
 from heli2dof.sweeps import DEFAULT_CHUNK
-from heli2dof.sweeps.batch import simulate_many
+from heli2dof.sweeps.batch import Batch, default_workers, simulate_many
 from heli2dof.sweeps.spec import SweepSpec, flatten_keys
+
+if TYPE_CHECKING:
+    import pyarrow as pa
+
+# pyarrow (30 ms to import) is imported where it is used: a sweep's first chunk starts
+# without it, and it loads while that chunk runs.
 
 MANIFEST = "sweep.json"
 PARTS = "parts"
@@ -77,7 +82,13 @@ def run_chunk(
     A run whose controller class fails has its error message in ``errors`` and no
     metrics (``{}``) or trajectory (``None``).
     """
-    results = simulate_many(scenarios, workers=workers, keep_errors=True)
+    return chunk_result(runs, simulate_many(scenarios, workers, keep_errors=True), trajectories)
+
+
+def chunk_result(
+    runs: Sequence[int], results: Sequence[SimulationResult | Exception], trajectories: bool
+) -> ChunkResult:
+    """A chunk's :class:`ChunkResult` from its runs' results (or their controllers' errors)."""
     metrics, tables, errors = [], [], []
     for r in results:
         failed = isinstance(r, Exception)
@@ -100,6 +111,8 @@ def metric_columns() -> dict[str, pa.DataType]:
     Taken from the metrics of a one-sample result, so that a chunk whose runs all
     failed has the same columns as any other.
     """
+    import pyarrow as pa
+
     from heli2dof.metrics import run_metrics
 
     one = SimulationResult(
@@ -156,13 +169,53 @@ def lazy_work(
 
 
 def local_backend(work: Work, trajectories: bool, workers: int | None) -> Iterator[ChunkResult]:
-    """Run chunks one after the other, each on all local cores."""
-    for runs, scenarios in work:
-        yield run_chunk(runs, scenarios, trajectories, workers)
+    """Run chunks one after the other, each on all local cores.
+
+    The compiled parallel loop runs without the GIL, so while one chunk is in it (in a
+    thread of its own), this thread takes the metrics of the chunk before, the caller
+    writes its part file, and the next chunk's scenarios and kernel inputs are built
+    (:class:`~heli2dof.sweeps.batch.Batch`): that Python work no longer waits for the
+    loop, nor the loop for it. Two chunks are then in memory at once. With one thread
+    (``workers=1`` or one core) the chunks run here, in turn.
+    """
+    if (workers or default_workers()) == 1:
+        for runs, scenarios in work:
+            yield run_chunk(runs, scenarios, trajectories, workers)
+        return
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="heli2dof-batch")
+    chunks = iter(work)
+    running = None  # (runs, batch, future) of the chunk in the compiled loop
+
+    def finished() -> ChunkResult:
+        runs, batch, future = running
+        future.result()
+        return chunk_result(runs, batch.results(), trajectories)
+
+    try:
+        while True:
+            try:
+                runs, scenarios = next(chunks)
+                batch = Batch(scenarios, workers, keep_errors=True)
+            except StopIteration:
+                break
+            except Exception:  # a bad run's scenario: the chunk before it is still written
+                if running is not None:
+                    yield finished()
+                raise
+            following = (runs, batch, pool.submit(batch.run))
+            if running is not None:
+                yield finished()
+            running = following
+        if running is not None:
+            yield finished()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _column(values: list[Any], type_: pa.DataType | None = None) -> pa.Array:
     """An Arrow column; a column of nothing but nulls is float64 (a metric never set)."""
+    import pyarrow as pa
+
     array = pa.array(values, type=type_)
     return array.cast(pa.float64()) if pa.types.is_null(array.type) else array
 
@@ -269,6 +322,9 @@ class SweepFolder:
         with ``repair`` such a part is deleted with a warning, and its runs are run
         again.
         """
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
         try:
             runs = pq.read_table(part, columns=["run"]).column("run").to_numpy()
         except (OSError, ValueError, KeyError, pa.ArrowException) as exc:
@@ -306,6 +362,8 @@ class SweepFolder:
 
     def rows(self, result: ChunkResult) -> pa.Table:
         """A chunk's rows: ``run``, the varied keys, ``seed``, then the metrics."""
+        import pyarrow as pa
+
         spec = self.spec
         values = [spec.run_values(r) for r in result.runs]
         columns: dict[str, pa.Array] = {"run": pa.array(result.runs, pa.int64())}
@@ -328,6 +386,9 @@ class SweepFolder:
         OutputError
             When a file cannot be written (a full disk): the chunk's runs are not done.
         """
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
         part = self.out / PARTS / f"part-{result.runs[0]:07d}.parquet"
         table = self.rows(result)
         try:
@@ -355,6 +416,8 @@ class SweepFolder:
         OutputError
             When the parts do not hold every run of the sweep exactly once.
         """
+        import pyarrow.parquet as pq
+
         expected, in_order = 0, True
         writer = None
         try:
