@@ -128,7 +128,7 @@ def checks_voltages(key) -> bool:
 
 
 @overload(call_step, inline="always")
-def _law_step(key, t_s, y, ref, params, state, signals):  # noqa: ARG001
+def _overload_call_step(key, t_s, y, ref, params, state, signals):  # noqa: ARG001
     law = _registered(key)
     if law is None:
         return None
@@ -141,7 +141,7 @@ def _law_step(key, t_s, y, ref, params, state, signals):  # noqa: ARG001
 
 
 @overload(call_applied, inline="always")
-def _law_applied(key, v_pitch_V, v_yaw_V, clipped_pitch, clipped_yaw, params, state):  # noqa: ARG001
+def _overload_call_applied(key, v_pitch_V, v_yaw_V, clipped_pitch, clipped_yaw, params, state):  # noqa: ARG001
     law = _registered(key)
     if law is None:
         return None
@@ -154,7 +154,7 @@ def _law_applied(key, v_pitch_V, v_yaw_V, clipped_pitch, clipped_yaw, params, st
 
 
 @overload(checks_voltages, inline="always")
-def _checks_voltages(key):  # noqa: ARG001
+def _overload_checks_voltages(key):  # noqa: ARG001
     law = _registered(key)
     if law is None:
         return None
