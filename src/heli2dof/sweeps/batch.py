@@ -22,6 +22,7 @@ from numba import prange
 from heli2dof.controllers.compiled import CompiledLaw
 from heli2dof.controllers.interface import ControllerError
 from heli2dof.controllers.pair import pair_signal_names
+from heli2dof.controllers.registry import resolve
 from heli2dof.engine.kernel import run_samples
 from heli2dof.engine.loop import build_controller, compiled_law_of, controller_label
 from heli2dof.engine.result import SimulationResult
@@ -322,8 +323,10 @@ _SIGNALS = 3 + KernelInputs._fields.index("signals")
 
 def _compiled_law(scenario: Scenario) -> CompiledLaw | None:
     """The compiled law of a scenario's controller class (built and reset here), or None
-    for the built-in laws and for a class called from Python."""
-    if not scenario.controller.is_class:
+    for the built-in laws and for a class called from Python (not built here: its run
+    builds it)."""
+    spec = scenario.controller
+    if not spec.is_class or not callable(getattr(resolve(spec.class_name), "compiled_law", None)):
         return None
     return compiled_law_of(build_controller(scenario), controller_label(scenario))
 
