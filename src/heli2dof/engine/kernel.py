@@ -180,14 +180,15 @@ def record_and_hold(
     actuator: np.ndarray,
     actuator_noise: np.ndarray,
 ) -> tuple[tuple[float, float, float, float], int, bool]:
-    """Write row ``k`` (state, commanded voltages, true mass, clipping), then hold the
-    actuator's output for the sample (:mod:`heli2dof.actuator`; ``actuator`` advances).
+    """Write row ``k`` (state, commanded voltages, ``[NaN, true mass]``: an estimate is a
+    controller's signal, clipping), then hold the actuator's output for the sample
+    (:mod:`heli2dof.actuator`; ``actuator`` advances).
 
     Returns :func:`hold_actuated`'s ``(x, steps, diverged)`` for the sample.
     """
     out_x[k, 0], out_x[k, 1], out_x[k, 2], out_x[k, 3] = x
     out_v[k, 0], out_v[k, 1] = vp, vy
-    out_mass[k, 1] = mass_true
+    out_mass[k, 0], out_mass[k, 1] = math.nan, mass_true
     out_clipped[k, 0], out_clipped[k, 1] = cp, cy
     i0 = k * substeps
     ap, ay = amplifier_output(actuator, k, vp, vy, actuator_noise, v_max_pitch, v_max_yaw)
@@ -286,7 +287,6 @@ def run_samples(
         if not ok:
             x[0], x[1], x[2], x[3] = xt
             return k, -1, k
-        out_mass[k, 0] = math.nan
         xt, i_end, diverged = record_and_hold(
             k, xt, vp, vy, cp, cy, p[MASS], substeps, h, param_rows, param_start,
             dist_start, dist_end, dist_torque, out_x, out_v, out_mass, out_clipped,
@@ -321,7 +321,6 @@ def hold_sample(
     vy: float,
     cp: bool,
     cy: bool,
-    mass_hat: float,
     substeps: int,
     h: float,
     param_rows: np.ndarray,
@@ -349,7 +348,6 @@ def hold_sample(
     """
     seg = segment(param_start, 0, k * substeps)
     p = param_rows[seg]
-    out_mass[k, 0] = mass_hat
     xt, i_end, diverged = record_and_hold(
         k, (x[0], x[1], x[2], x[3]), vp, vy, cp, cy, p[MASS], substeps, h, param_rows,
         param_start, dist_start, dist_end, dist_torque, out_x, out_v, out_mass, out_clipped,

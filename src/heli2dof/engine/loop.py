@@ -334,7 +334,7 @@ class ClosedLoop:
             ym.setflags(write=False)
             vp, vy, cp, cy = sample(k * ts, ym, refs[k], (vmax[k, 0], vmax[k, 1]))
             self.k = k + 1
-            div = hold_sample(k, x, vp, vy, cp, cy, math.nan, *plant)
+            div = hold_sample(k, x, vp, vy, cp, cy, *plant)
             if div >= 0:
                 self.diverged_step = div
                 return

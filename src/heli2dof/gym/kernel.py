@@ -284,7 +284,7 @@ def recorded_step(
     voltage[0], voltage[1] = vp, vy
     no_actuator = np.zeros(N_HEADER)  # the environments do not model [actuator] (yet)
     diverged_step = hold_sample(
-        k, x, vp, vy, cp, cy, np.nan, substeps, h, param_rows, param_start,
+        k, x, vp, vy, cp, cy, substeps, h, param_rows, param_start,
         dist_start, dist_end, dist_torque, sensor_cfg, sensor_state, noise, no_actuator,
         np.zeros((1, 2)), y, out_x, out_v, out_mass, out_clipped,
     )  # fmt: skip
