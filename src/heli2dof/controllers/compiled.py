@@ -268,3 +268,68 @@ law_voltages = compiled(inline="always")(_law_voltages)
 
 law_sample = compiled(_nrt=False)(_law_voltages)
 """The same sample as an entry point called from Python (the real-time loop, a policy)."""
+
+
+class CompiledController:
+    """A registered compiled law stepped from Python one sample at a time (the real-time
+    loop, a policy): its key, its arrays and the signals of the last sample.
+
+    Parameters
+    ----------
+    key : str
+        The law's registered key (:func:`register_functions`).
+    params, state : ndarray of float64
+        Its arrays; :meth:`step` updates ``state`` (in place) and :meth:`reset`
+        restores the state given here.
+    signal_names : tuple of str
+        The names of the values its ``step`` records.
+    """
+
+    def __init__(
+        self, key: str, params: np.ndarray, state: np.ndarray, signal_names: tuple[str, ...]
+    ) -> None:
+        self.key, self.params, self.state = key, params, state
+        self.initial_state = state.copy()
+        self.signal_names = tuple(signal_names)
+        self.signals = np.zeros(len(self.signal_names))
+        self.checked = _FUNCTIONS[key].checked
+
+    def reset(self) -> None:
+        """Restore the initial state."""
+        self.state[:] = self.initial_state
+
+    def step(
+        self, x: np.ndarray, ref: np.ndarray, v_max: tuple[float, float], t_s: float = 0.0
+    ) -> tuple[np.ndarray, tuple[bool, bool]]:
+        """One sample: voltages to hold and whether each was clipped (:attr:`signals`
+        then holds the sample's signals).
+
+        A checked law's non-finite voltages come back as they are, unclipped and not
+        applied (the loop's :func:`law_voltages` returns them so).
+
+        Parameters
+        ----------
+        x : array_like, shape (4,)
+            Measured state (rad, rad/s).
+        ref : array_like, shape (2, 3)
+            Pitch and yaw ``(r, r', r'')``.
+        v_max : (float, float)
+            Amplifier limits (V).
+        t_s : float
+            The sample's time (s).
+        """
+        ref = np.ascontiguousarray(ref, dtype=np.float64)
+        xt = (float(x[0]), float(x[1]), float(x[2]), float(x[3]))
+        vp, vy, cp, cy, _ = law_sample(
+            self.key, float(t_s), xt, ref, self.params, self.state, self.signals,
+            float(v_max[0]), float(v_max[1]),
+        )  # fmt: skip
+        return np.array([vp, vy]), (bool(cp), bool(cy))
+
+    @property
+    def mass_hat(self) -> float:
+        """The mass estimate of the last sample (kg, the signal ``mass_hat_kg``), NaN
+        without one."""
+        if "mass_hat_kg" not in self.signal_names:
+            return math.nan
+        return float(self.signals[self.signal_names.index("mass_hat_kg")])

@@ -23,11 +23,15 @@ law's then the yaw law's.
 from __future__ import annotations
 
 import functools
-import math
 
 import numpy as np
 
-from heli2dof.controllers.compiled import LawKey, code_digest, law_sample, register_functions
+from heli2dof.controllers.compiled import (
+    CompiledController,
+    LawKey,
+    code_digest,
+    register_functions,
+)
 from heli2dof.controllers.laws import TORQUE, axis_laws
 from heli2dof.jit import compiled
 from heli2dof.params import K_PP, K_PY, K_YP, K_YY, N_PARAMS, PlantParams
@@ -92,7 +96,7 @@ def pair_signal_names(pitch: str, yaw: str) -> tuple[str, ...]:
     return laws[pitch].signal_names + laws[yaw].signal_names
 
 
-class ControllerPair:
+class ControllerPair(CompiledController):
     """The built-in controller of a scenario: its compiled law's key and arrays.
 
     Parameters
@@ -109,7 +113,8 @@ class ControllerPair:
     key : LawKey
         The pair's compiled law (:func:`pair_key`).
     params, state : ndarray
-        Its arrays (see the module docstring); :meth:`step` updates ``state``.
+        Its arrays (see the module docstring); ``step`` updates ``state``
+        (:class:`~heli2dof.controllers.compiled.CompiledController`).
     axis_state : (ndarray, ndarray)
         Views of ``state``: the pitch law's and the yaw law's own (in each law's
         module's layout, e.g. :data:`heli2dof.controllers.backstepping.CHI`).
@@ -127,53 +132,16 @@ class ControllerPair:
         (pp, ps), (yp, ys) = (
             law.arrays(spec, belief, sample_time_s, axis) for axis, law in enumerate(self.laws)
         )
-        self.key = pair_key(spec.pitch, spec.yaw)
-        self.params = np.concatenate([[float(spec.anti_windup)], pp, yp])
-        self.initial_state = np.concatenate([ps, ys, belief.to_array()])
-        self.state = self.initial_state.copy()
+        super().__init__(
+            pair_key(spec.pitch, spec.yaw),
+            np.concatenate([[float(spec.anti_windup)], pp, yp]),
+            np.concatenate([ps, ys, belief.to_array()]),
+            pair_signal_names(spec.pitch, spec.yaw),
+        )
         self.axis_state = (self.state[: ps.size], self.state[ps.size : ps.size + ys.size])
-        self.signal_names = pair_signal_names(spec.pitch, spec.yaw)
-        self.signals = np.zeros(len(self.signal_names))
         if "lqr" in (spec.pitch, spec.yaw):
             from heli2dof.controllers.lqr import cached_gain
 
             self.gain = cached_gain(belief, spec.lqr.q, spec.lqr.r)
         else:
             self.gain = None
-
-    def reset(self) -> None:
-        """Restore the laws' initial states."""
-        self.state[:] = self.initial_state
-
-    def step(
-        self, x: np.ndarray, ref: np.ndarray, v_max: tuple[float, float], t_s: float = 0.0
-    ) -> tuple[np.ndarray, tuple[bool, bool]]:
-        """One sample: voltages to hold and whether each was clipped (:attr:`signals`
-        then holds the sample's signals).
-
-        Parameters
-        ----------
-        x : array_like, shape (4,)
-            Measured state (rad, rad/s).
-        ref : array_like, shape (2, 3)
-            Pitch and yaw ``(r, r', r'')``.
-        v_max : (float, float)
-            Amplifier limits (V).
-        t_s : float
-            The sample's time (s).
-        """
-        ref = np.ascontiguousarray(ref, dtype=np.float64)
-        xt = (float(x[0]), float(x[1]), float(x[2]), float(x[3]))
-        vp, vy, cp, cy, _ = law_sample(
-            self.key, float(t_s), xt, ref, self.params, self.state, self.signals,
-            float(v_max[0]), float(v_max[1]),
-        )  # fmt: skip
-        return np.array([vp, vy]), (bool(cp), bool(cy))
-
-    @property
-    def mass_hat(self) -> float:
-        """The mass estimate of the last sample (kg), NaN without one."""
-        names = self.signal_names
-        return (
-            float(self.signals[names.index("mass_hat_kg")]) if "mass_hat_kg" in names else math.nan
-        )

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from heli2dof.controllers.compiled import CompiledLaw, law_sample
+from heli2dof.controllers.compiled import CompiledController, CompiledLaw
 from heli2dof.controllers.interface import (
     ControllerContext,
     ControllerError,
@@ -29,7 +29,7 @@ from heli2dof.controllers.interface import (
 )
 from heli2dof.controllers.pair import ControllerPair, pair_signal_names
 from heli2dof.engine.kernel import hold_sample, measure_into, run_samples
-from heli2dof.engine.result import MASS_SIGNAL, SimulationResult
+from heli2dof.engine.result import SimulationResult
 from heli2dof.engine.simulate import allocate_outputs, kernel_inputs
 from heli2dof.params import V_PITCH_MAX, V_YAW_MAX
 from heli2dof.scenario import Scenario
@@ -147,59 +147,31 @@ class PythonSample:
         return {name: table[:, j] for j, name in enumerate(self.signal_names)}
 
 
-class BuiltinSample:
-    """One sample of the built-in laws called from Python (:meth:`ControllerPair.step
-    <heli2dof.controllers.pair.ControllerPair.step>`, the kernel's own compiled law);
-    the same call as :class:`PythonSample`."""
-
-    def __init__(self, scenario: Scenario) -> None:
-        self.pair = ControllerPair(scenario.controller, scenario.plant, scenario.sample_time_s)
-
-    @property
-    def mass_hat(self) -> float:
-        """The mass estimate of the last sample (kg), NaN without one."""
-        return self.pair.mass_hat
-
-    def __call__(
-        self, t_s: float, y: np.ndarray, ref: np.ndarray, v_max: tuple[float, float]
-    ) -> tuple[float, float, bool, bool]:
-        """Clipped voltages (V) and whether each was clipped."""
-        v, (cp, cy) = self.pair.step(y, ref, v_max, t_s)
-        return float(v[0]), float(v[1]), cp, cy
-
-
 class CompiledSample:
-    """One sample of a user's :class:`~heli2dof.controllers.compiled.CompiledLaw` called
-    from Python; the same call as :class:`PythonSample`. :attr:`mass_hat` is the
-    estimate the last sample used (NaN when the law records none)."""
+    """One sample of a compiled law called from Python: the built-in laws (a
+    :class:`~heli2dof.controllers.pair.ControllerPair`) or a user's
+    :class:`~heli2dof.controllers.compiled.CompiledLaw`, both a
+    :class:`~heli2dof.controllers.compiled.CompiledController`; the same call as
+    :class:`PythonSample`. A user's law that returns a non-finite voltage is a
+    :class:`ControllerError` naming it (the caller judges the built-in laws' voltages).
+    """
 
-    def __init__(
-        self, key: str, params: np.ndarray, state: np.ndarray, signal_names: tuple[str, ...],
-        label: str,
-    ) -> None:  # fmt: skip
-        self.key, self.params, self.state, self.label = key, params, state, label
-        self.signal_names = signal_names
-        self.signals_row = np.zeros(len(signal_names))
-        self._mass = signal_names.index(MASS_SIGNAL) if MASS_SIGNAL in signal_names else -1
+    def __init__(self, controller: CompiledController, label: str) -> None:
+        self.controller, self.label = controller, label
 
     @property
     def mass_hat(self) -> float:
         """The mass estimate of the last sample (kg), NaN without one."""
-        return float(self.signals_row[self._mass]) if self._mass >= 0 else math.nan
+        return self.controller.mass_hat
 
     def __call__(
         self, t_s: float, y: np.ndarray, ref: np.ndarray, v_max: tuple[float, float]
     ) -> tuple[float, float, bool, bool]:
         """Clipped voltages (V) and whether each was clipped."""
-        yt = (float(y[0]), float(y[1]), float(y[2]), float(y[3]))
-        ref = np.ascontiguousarray(ref, dtype=np.float64)
-        vp, vy, cp, cy, ok = law_sample(
-            self.key, float(t_s), yt, ref, self.params, self.state, self.signals_row,
-            float(v_max[0]), float(v_max[1]),
-        )  # fmt: skip
-        if not ok:
-            checked_voltages(self.label, t_s, (vp, vy))  # raises, naming the value
-        return vp, vy, bool(cp), bool(cy)
+        v, (cp, cy) = self.controller.step(y, ref, v_max, t_s)
+        if self.controller.checked and not np.isfinite(v).all():
+            checked_voltages(self.label, t_s, v)  # raises, naming the value
+        return float(v[0]), float(v[1]), cp, cy
 
 
 def compiled_law_of(controller: Any, label: str) -> CompiledLaw | None:
@@ -217,17 +189,19 @@ def compiled_law_of(controller: Any, label: str) -> CompiledLaw | None:
     return law.checked(label)
 
 
-def controller_sample(scenario: Scenario) -> BuiltinSample | CompiledSample | PythonSample:
+def controller_sample(scenario: Scenario) -> CompiledSample | PythonSample:
     """A fresh per-sample callable ``(t_s, y, ref, v_max) -> (v_p, v_y, clipped_p, clipped_y)``
     of ``scenario``'s controller, built-in or a class (what the real-time runner calls)."""
-    if not scenario.controller.is_class:
-        return BuiltinSample(scenario)
     label = controller_label(scenario)
+    if not scenario.controller.is_class:
+        pair = ControllerPair(scenario.controller, scenario.plant, scenario.sample_time_s)
+        return CompiledSample(pair, label)
     controller = build_controller(scenario)
     law = compiled_law_of(controller, label)
     if law is None:
         return PythonSample(controller, label)
-    return CompiledSample(law.key, law.params, law.state.copy(), law.signal_names, label)
+    compiled = CompiledController(law.key, law.params, law.state.copy(), law.signal_names)
+    return CompiledSample(compiled, label)
 
 
 class ClosedLoop:
