@@ -30,7 +30,7 @@ import numpy as np
 from numba import prange
 
 from heli2dof.actuator import N_HEADER
-from heli2dof.engine.kernel import hold_sample, hold_voltages, is_diverged
+from heli2dof.engine.kernel import hold_sample, hold_voltages, is_diverged, segment
 from heli2dof.jit import compiled, compiled_parallel
 from heli2dof.params import V_PITCH_MAX, V_YAW_MAX
 from heli2dof.sensors import measure
@@ -52,15 +52,6 @@ STEP, RESET, SKIP = 0, 1, 2
 
 N_BASE_OBS = 10
 """Measured state (4) and the pitch and yaw ``(r, r', r'')`` (6)."""
-
-
-@compiled
-def segment_at(i: int, param_start: np.ndarray) -> int:
-    """Index of the parameter segment in force at RK4 step ``i``."""
-    seg = 0
-    while seg + 1 < param_start.size and param_start[seg + 1] <= i:
-        seg += 1
-    return seg
 
 
 @compiled
@@ -222,7 +213,7 @@ def env_step(
         (:func:`~heli2dof.engine.kernel.hold_voltages`).
     """
     i0 = k * substeps
-    p = param_rows[segment_at(i0, param_start)]
+    p = param_rows[segment(param_start, 0, i0)]
     clipped_p, clipped_y = clip_action(action_in, action)
     vp, vy = action[0] * p[V_PITCH_MAX], action[1] * p[V_YAW_MAX]
     voltage[0], voltage[1] = vp, vy
@@ -278,7 +269,7 @@ def recorded_step(
     """
     if not (np.isfinite(action_in[0]) and np.isfinite(action_in[1])):
         return 0.0, BAD_ACTION, -1
-    p = param_rows[segment_at(k * substeps, param_start)]
+    p = param_rows[segment(param_start, 0, k * substeps)]
     cp, cy = clip_action(action_in, action)
     vp, vy = action[0] * p[V_PITCH_MAX], action[1] * p[V_YAW_MAX]
     voltage[0], voltage[1] = vp, vy
