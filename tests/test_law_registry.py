@@ -9,6 +9,7 @@ code, so two laws never share machine code and an edited law is compiled anew.
 from __future__ import annotations
 
 import importlib.util
+import os
 import sys
 from pathlib import Path
 
@@ -148,3 +149,25 @@ def test_simulate_many_runs_compiled_laws_in_the_parallel_batch(tmp_path, monkey
     assert calls == []  # none of them went through simulate one by one
     for a, m in zip(alone, many, strict=True):
         assert np.array_equal(a.x, m.x) and np.array_equal(a.voltages, m.voltages)
+
+
+def test_a_law_key_is_the_same_in_every_process(tmp_path) -> None:
+    """The first process compiles the law's file from source, the next loads its .pyc: the
+    key (and so the cached loop) is the same (it once was not, and the loop compiled twice)."""
+    import subprocess
+
+    cls = _law_file(tmp_path, "stable", 20.0)
+    code = (
+        "from heli2dof import parse_scenario; from heli2dof.engine.loop import ClosedLoop; "
+        f"s = parse_scenario({{'controller': {{'class': {cls!r}}}}}, folder={str(tmp_path)!r}); "
+        "print(ClosedLoop(s).inputs.law)"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    keys = [
+        subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env
+        ).stdout
+        for _ in range(2)
+    ]
+    assert list((tmp_path / "__pycache__").glob("stable.*.pyc"))  # the second loaded it
+    assert keys[0].startswith("law:") and keys[0] == keys[1]

@@ -38,7 +38,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import inspect
-import marshal
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -166,13 +165,27 @@ def _overload_checks_voltages(key):  # noqa: ARG001
     return impl
 
 
+_PLAIN = (int, float, bool, str, bytes, type(None))
+
+
 @functools.cache
 def code_digest(*functions: Any) -> str:
-    """A hash of the functions' code and of the files that define them."""
+    """A hash of the functions' names, of the files that define them and of the plain
+    values they close over: the same in every process for the same source.
+
+    (Not of their code objects: ``marshal`` writes a code object compiled from source
+    differently from the same one loaded from a ``.pyc``, so a law's key changed
+    between the first two runs and its loop compiled twice.) A function without a
+    file, or one that closes over anything but plain values, gets a key of its own in
+    each process: its loop is compiled anew rather than loaded from the disk cache.
+    """
     digest = hashlib.sha256()
     for fn in functions:
         py = getattr(fn, "py_func", fn)
-        digest.update(marshal.dumps(py.__code__))
+        digest.update(f"{py.__module__}.{py.__qualname__}:{py.__code__.co_firstlineno}".encode())
+        for cell in py.__closure__ or ():
+            value = cell.cell_contents
+            digest.update(repr(value if isinstance(value, _PLAIN) else id(value)).encode())
         try:
             digest.update(Path(inspect.getsourcefile(py) or "").read_bytes())
         except (TypeError, OSError):  # no file (typed in a session): never reuse
