@@ -38,6 +38,18 @@ VARIATIONS = {
         "duration_s": 20.0,
         "reference": {"pitch": {"shape": "square", "prefilter_rad_s": 4.0}},
     },
+    "sine_sawtooth": {
+        "reference": {
+            "pitch": {"shape": "sine", "period_s": 7.0, "prefilter_rad_s": 2.5},
+            "yaw": {"shape": "sawtooth", "amplitude_deg": 20.0, "period_s": 9.0},
+        }
+    },
+    "multisine_both": {
+        "reference": {
+            "pitch": {"shape": "multisine", "harmonics": 5, "prefilter_rad_s": 6.0},
+            "yaw": {"shape": "multisine", "amplitude_deg": 15.0, "offset_deg": 5.0},
+        }
+    },
 }
 
 

@@ -86,9 +86,13 @@ def test_steppable_loop_in_pieces_is_bitwise_one_run() -> None:
         assert np.array_equal(whole.voltages, pieces.voltages)
 
 
-def test_steppable_loop_restarts_from_a_given_state() -> None:
-    """Copy the state at sample 500 into a fresh loop: the rest of the run is the same."""
-    scenario = builtin_scenario("aibs", "lqr")
+@pytest.mark.parametrize("prefilter", [0.0, 2.0])
+def test_steppable_loop_restarts_from_a_given_state(prefilter) -> None:
+    """Copy the state at sample 500 into a fresh loop: the rest of the run is the same (a
+    prefiltered reference's filter state included)."""
+    scenario = parse_scenario(
+        {**BASE, "reference": {"pitch": {"shape": "square", "prefilter_rad_s": prefilter}}}
+    )
     a = ClosedLoop(scenario)
     a.run(500)
     b = ClosedLoop(scenario)
@@ -99,6 +103,7 @@ def test_steppable_loop_restarts_from_a_given_state() -> None:
     a.run()
     b.run()
     assert np.array_equal(a.result().x[500:], b.result().x[500:])
+    assert np.array_equal(a.result().references, b.result().references)
 
 
 def test_simulate_many_mixes_classes_and_builtin_laws() -> None:

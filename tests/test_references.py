@@ -92,3 +92,42 @@ def test_multisine_peak_spectrum_and_phases() -> None:
     lines = np.abs(np.fft.rfft(r - r.mean())) / (n / 2)
     np.testing.assert_allclose(lines[1:11], lines[1], rtol=1e-9)
     assert lines[11:].max() < 1e-9 * lines[1]
+
+
+LOOP_SHAPES = [
+    {"shape": shape, "prefilter_rad_s": w, "amplitude_deg": 8.0, "period_s": 1.3}
+    for shape in ("constant", "square", "sine", "sawtooth", "multisine")
+    for w in (0.0, 3.0)
+]
+
+
+@pytest.mark.parametrize("spec", LOOP_SHAPES, ids=lambda s: f"{s['shape']}-{s['prefilter_rad_s']}")
+def test_the_loop_evaluates_the_references_bit_for_bit(spec) -> None:
+    """The compiled loop evaluates a reference at each sample (``reference_row``): in one
+    run, in pieces and in a batch, its rows are bitwise those computed beforehand."""
+    from heli2dof import parse_scenario, simulate, simulate_many
+    from heli2dof.engine.loop import ClosedLoop
+
+    scenario = parse_scenario(
+        {"duration_s": 3.0, "sample_time_s": 0.01, "reference": {"pitch": spec, "yaw": spec}}
+    )
+    expected = reference_samples(scenario.reference_pitch, scenario.n_samples, 0.01)
+    whole = simulate(scenario)
+    pieces = ClosedLoop(scenario)
+    for k in (1, 2, 57, 200, None):
+        pieces.run(k)
+    batch = simulate_many([scenario, scenario], workers=2)
+    for refs in (whole.references, pieces.result().references, *(r.references for r in batch)):
+        assert np.array_equal(refs[:, 0], expected) and np.array_equal(refs[:, 1], expected)
+    assert np.array_equal(whole.x, pieces.result().x)
+
+
+def test_a_reference_that_overflows_in_a_batch_is_refused_naming_it() -> None:
+    from heli2dof import ScenarioError, parse_scenario, simulate_many
+
+    bad = parse_scenario({"duration_s": 0.2, "reference": {"pitch": {"prefilter_rad_s": 1e308}}})
+    good = parse_scenario({"duration_s": 0.2})
+    with pytest.raises(
+        ScenarioError, match=r"^reference\.pitch: the reference .* overflow at t = 0 "
+    ):
+        simulate_many([good, bad], workers=2)

@@ -62,6 +62,45 @@ def _first_half(t: float, period: float) -> bool:
     return t % period < period / 2
 
 
+@compiled(inline="always")
+def _finite(r: float, dr: float, ddr: float) -> bool:
+    return math.isfinite(r) and math.isfinite(dr) and math.isfinite(ddr)
+
+
+@compiled(inline="always")
+def shape_value(
+    t: float, shape: int, a: float, o: float, period: float, w: float
+) -> tuple[float, float, float]:
+    """``(r, r', r'')`` of a constant, square, sine or sawtooth at time ``t`` (s), with
+    amplitude ``a`` and offset ``o`` (rad), ``period`` (s) and ``w = 2 pi / period``."""
+    r, dr, ddr = o, 0.0, 0.0
+    if shape == SQUARE:
+        r = o + a if _first_half(t, period) else o - a
+    elif shape == SINE:
+        sin_wt = math.sin(w * t)
+        r = o + a * sin_wt
+        dr = a * w * math.cos(w * t)
+        ddr = -a * w * w * sin_wt
+    elif shape == SAWTOOTH:
+        phase = t / period
+        r = o + a * (2.0 * (phase - math.floor(phase)) - 1.0)
+        dr = 2.0 * a / period
+    return r, dr, ddr
+
+
+@compiled(inline="always")
+def prefiltered(
+    k: int, r: float, y: float, v: float, omega: float, ts: float
+) -> tuple[float, float, float]:
+    """The prefilter's ``(y, y', y'')`` at sample ``k`` for the raw sample ``r``, from its
+    ``(y, y')`` at sample ``k - 1`` (ignored at ``k = 0``, where it starts at rest at ``r``)."""
+    if k > 0:
+        y, v = second_order_step(y, v, r, omega, 1.0, ts)
+    else:
+        y, v = r, 0.0
+    return y, v, omega * omega * (r - y) - 2.0 * omega * v
+
+
 @compiled
 def _evaluate(t: np.ndarray, shape: int, a: float, o: float, period: float, out: np.ndarray) -> int:
     """Write ``(r, r', r'')`` at times ``t`` (s) into the rows of ``out`` (shape (N, 3)).
@@ -71,21 +110,9 @@ def _evaluate(t: np.ndarray, shape: int, a: float, o: float, period: float, out:
     w = 2.0 * np.pi / period
     bad = -1
     for k in range(t.size):
-        tk = t[k]
-        r, dr, ddr = o, 0.0, 0.0
-        if shape == SQUARE:
-            r = o + a if _first_half(tk, period) else o - a
-        elif shape == SINE:
-            sin_wt = math.sin(w * tk)
-            r = o + a * sin_wt
-            dr = a * w * math.cos(w * tk)
-            ddr = -a * w * w * sin_wt
-        elif shape == SAWTOOTH:
-            phase = tk / period
-            r = o + a * (2.0 * (phase - math.floor(phase)) - 1.0)
-            dr = 2.0 * a / period
+        r, dr, ddr = shape_value(t[k], shape, a, o, period, w)
         out[k, 0], out[k, 1], out[k, 2] = r, dr, ddr
-        if bad < 0 and not (math.isfinite(r) and math.isfinite(dr) and math.isfinite(ddr)):
+        if bad < 0 and not _finite(r, dr, ddr):
             bad = k
     return bad
 
@@ -96,17 +123,49 @@ def _prefilter(r: np.ndarray, omega: float, ts: float, out: np.ndarray) -> int:
 
     Returns the first row that is not finite, or -1.
     """
-    w = omega
-    y, v = r[0], 0.0
+    y = v = 0.0
     bad = -1
     for k in range(r.size):
-        rk = r[k]
-        if k > 0:
-            y, v = second_order_step(y, v, rk, w, 1.0, ts)
-        acc = w * w * (rk - y) - 2.0 * w * v
+        y, v, acc = prefiltered(k, r[k], y, v, omega, ts)
         out[k, 0], out[k, 1], out[k, 2] = y, v, acc
-        if bad < 0 and not (math.isfinite(y) and math.isfinite(v) and math.isfinite(acc)):
+        if bad < 0 and not _finite(y, v, acc):
             bad = k
+    return bad
+
+
+R_MODE, R_SHAPE, R_AMPLITUDE, R_OFFSET, R_PERIOD, R_OMEGA, R_PREFILTER = range(7)
+N_REF_CFG = 7
+"""Entries of one axis's row of the reference config (:func:`reference_arrays`)."""
+
+READ, EVALUATE = 0, 1
+"""Reference modes: the rows are computed before the run (``READ``), or the compiled
+loop evaluates them at each sample (``EVALUATE``, :func:`reference_row`)."""
+
+
+@compiled(inline="always")
+def reference_row(k: int, ts: float, cfg: np.ndarray, refs: np.ndarray) -> int:
+    """Make row ``k`` of the references ``refs`` (shape (N, 2, 3)) ready for sample ``k``.
+
+    An axis in ``EVALUATE`` mode is evaluated at ``t_k = k ts`` and prefiltered from
+    row ``k - 1`` (its filter state); an axis in ``READ`` mode is there already. The
+    rows come out bitwise equal to :func:`reference_samples`. Returns the first axis
+    (0 pitch, 1 yaw) whose evaluated row is not finite, or -1.
+    """
+    bad = -1
+    for axis in range(2):
+        c = cfg[axis]
+        if c[R_MODE] == EVALUATE:
+            r, dr, ddr = shape_value(
+                k * ts, int(c[R_SHAPE]), c[R_AMPLITUDE], c[R_OFFSET], c[R_PERIOD], c[R_OMEGA]
+            )
+            if c[R_PREFILTER] > 0.0:
+                y = v = 0.0
+                if k > 0:
+                    y, v = refs[k - 1, axis, 0], refs[k - 1, axis, 1]
+                r, dr, ddr = prefiltered(k, r, y, v, c[R_PREFILTER], ts)
+            refs[k, axis, 0], refs[k, axis, 1], refs[k, axis, 2] = r, dr, ddr
+            if bad < 0 and not _finite(r, dr, ddr):
+                bad = axis
     return bad
 
 
@@ -212,13 +271,62 @@ def reference_samples(
     return out
 
 
-def run_references(
-    pitch: ReferenceSpec, yaw: ReferenceSpec, n_samples: int, ts: float
-) -> tuple[np.ndarray, tuple[int, int]]:
-    """Both axes' references at the samples, shape ``(n_samples, 2, 3)`` (pitch, yaw), and
-    each axis's first sample that is not finite (its numbers overflow), or -1."""
-    t = np.arange(n_samples) * ts
+@compiled
+def reference_rows(
+    k0: int, k1: int, ts: float, cfg: np.ndarray, refs: np.ndarray
+) -> tuple[int, int]:
+    """:func:`reference_row` for samples ``k0 .. k1-1`` (a loop started at ``k1`` reads
+    them); the first sample and axis that are not finite, or ``(-1, -1)``."""
+    for k in range(k0, k1):
+        axis = reference_row(k, ts, cfg, refs)
+        if axis >= 0:
+            return k, axis
+    return -1, -1
+
+
+def _config(spec: ReferenceSpec, evaluate: bool) -> list[float]:
+    """One axis's row of the reference config: ``EVALUATE`` if asked and the shape allows."""
+    shape = _shape_code(spec)
+    mode = EVALUATE if evaluate and shape != MULTISINE else READ
+    period = float(spec.period_s)
+    return [mode, shape, math.radians(spec.amplitude_deg), math.radians(spec.offset_deg),
+            period, 2.0 * math.pi / period, float(spec.prefilter_rad_s)]  # fmt: skip
+
+
+def reference_arrays(
+    pitch: ReferenceSpec, yaw: ReferenceSpec, n_samples: int, ts: float, evaluate: bool = False
+) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
+    """Both axes' references at the samples and their config, for the compiled loop.
+
+    Parameters
+    ----------
+    pitch, yaw : ReferenceSpec
+        The axes' references.
+    n_samples : int
+        Samples of the run.
+    ts : float
+        Sample time (s).
+    evaluate : bool
+        Leave the rows of the constant, square, sine and sawtooth shapes to the compiled
+        loop (:func:`reference_row`, mode ``EVALUATE``), which evaluates them at each
+        sample at almost no cost; a multisine is always computed here (mode ``READ``).
+        False: every row is computed here, for callers that read them before the loop.
+
+    Returns
+    -------
+    refs : ndarray, shape (n_samples, 2, 3)
+        Pitch and yaw ``(r, r', r'')``; the rows of an ``EVALUATE`` axis are unset.
+    cfg : ndarray, shape (2, N_REF_CFG)
+        Each axis's mode and numbers.
+    bad : (int, int)
+        Each computed axis's first sample that is not finite (its numbers overflow), or -1.
+    """
+    cfg = np.array([_config(pitch, evaluate), _config(yaw, evaluate)], dtype=np.float64)
     refs = np.empty((n_samples, 2, 3))
-    bad_pitch = _samples(pitch, t, ts, refs[:, 0, :])
-    bad_yaw = _samples(yaw, t, ts, refs[:, 1, :])
-    return refs, (bad_pitch, bad_yaw)
+    bad = [-1, -1]
+    if (cfg[:, R_MODE] == READ).any():
+        t = np.arange(n_samples) * ts
+        for axis, spec in enumerate((pitch, yaw)):
+            if cfg[axis, R_MODE] == READ:
+                bad[axis] = _samples(spec, t, ts, refs[:, axis, :])
+    return refs, cfg, (bad[0], bad[1])

@@ -1,7 +1,9 @@
 """The compiled closed loop: sample-and-hold control over an RK4 plant.
 
 At sample ``k`` (``t_k = k Ts``) the sensor model measures ``x(t_k)``, the
-controller computes and clips ``V_k`` and updates its internal state, the
+references at ``t_k`` are evaluated (:func:`heli2dof.references.reference_row`: beside
+the plant's dependency chain they cost almost nothing), the controller computes and
+clips ``V_k`` and updates its internal state, the
 actuator (:mod:`heli2dof.actuator`: delay, voltage noise, motor lag) turns it into the
 amplifier's output, and RK4 advances the plant over ``[t_k, t_k + Ts)`` in
 ``substeps`` steps of ``h`` with that output held. The true parameters and the
@@ -24,6 +26,7 @@ from heli2dof.controllers.compiled import law_voltages
 from heli2dof.jit import compiled
 from heli2dof.model.dynamics import input_torques, state_derivative
 from heli2dof.params import MASS, V_PITCH_MAX, V_YAW_MAX
+from heli2dof.references import reference_row
 from heli2dof.sensors import measure
 
 MAX_RATE_RAD_S = 1000.0
@@ -214,6 +217,7 @@ def run_samples(
     dist_end: np.ndarray,
     dist_torque: np.ndarray,
     refs: np.ndarray,
+    ref_cfg: np.ndarray,
     ts: float,
     law: Any,
     params: np.ndarray,
@@ -228,7 +232,7 @@ def run_samples(
     out_v: np.ndarray,
     out_mass: np.ndarray,
     out_clipped: np.ndarray,
-) -> tuple[int, int, int]:
+) -> tuple[int, int, int, int]:
     """Run the closed loop over samples ``k0 .. k1-1`` from the given state, writing rows.
 
     The steppable loop: plant, controller and sensor state go in and come back out,
@@ -250,8 +254,10 @@ def run_samples(
         True parameter vectors and the first RK4 step index of each (``param_start[0] == 0``).
     dist_start, dist_end, dist_torque : ndarray, shapes (D,), (D,), (D, 2)
         Disturbances active on RK4 steps ``[start, end)`` with pitch and yaw torques (N m).
-    refs : ndarray, shape (N, 2, 3)
-        Pitch and yaw ``(r, r', r'')`` at each sample.
+    refs, ref_cfg : ndarray, shapes (N, 2, 3) and (2, N_REF_CFG)
+        Pitch and yaw ``(r, r', r'')`` at each sample and their config
+        (:func:`heli2dof.references.reference_arrays`): row ``k`` is evaluated at
+        sample ``k`` (:func:`~heli2dof.references.reference_row`) or read.
     ts : float
         The sample time (s): the law's ``step`` is called with ``t_s = k ts``.
     law, params, state, signals
@@ -268,11 +274,13 @@ def run_samples(
 
     Returns
     -------
-    (k_end, diverged_step, bad_sample)
-        One past the last sample written (``k1`` unless the state diverged or the law
-        failed), the RK4 step index (counted from 1) after which the state diverged,
-        or -1, and the sample at which a checked law returned a non-finite voltage
-        (the loop stops before holding it), or -1.
+    (k_end, diverged_step, bad_sample, bad_reference)
+        One past the last sample written (``k1`` unless the state diverged, the law
+        failed or a reference overflowed), the RK4 step index (counted from 1) after
+        which the state diverged, or -1, the sample at which a checked law returned a
+        non-finite voltage (the loop stops before holding it), or -1, and the axis (0
+        pitch, 1 yaw) whose evaluated reference is not finite at sample ``k_end`` (the
+        loop stops before its law runs), or -1.
     """
     xt = (x[0], x[1], x[2], x[3])
     seg = 0
@@ -281,12 +289,16 @@ def run_samples(
         p = param_rows[seg]
         xm = measure(sensor_cfg, sensor_state, xt, noise[k, 0], noise[k, 1], k == 0)
         mp, my = p[V_PITCH_MAX], p[V_YAW_MAX]
+        bad_axis = reference_row(k, ts, ref_cfg, refs)
+        if bad_axis >= 0:
+            x[0], x[1], x[2], x[3] = xt
+            return k, -1, -1, bad_axis
         vp, vy, cp, cy, ok = law_voltages(
             law, k * ts, xm, refs[k], params, state, signals[k], mp, my
         )
         if not ok:
             x[0], x[1], x[2], x[3] = xt
-            return k, -1, k
+            return k, -1, k, -1
         xt, i_end, diverged = record_and_hold(
             k, xt, vp, vy, cp, cy, p[MASS], substeps, h, param_rows, param_start,
             dist_start, dist_end, dist_torque, out_x, out_v, out_mass, out_clipped,
@@ -294,9 +306,9 @@ def run_samples(
         )  # fmt: skip
         if diverged:
             x[0], x[1], x[2], x[3] = xt
-            return k + 1, i_end, -1
+            return k + 1, i_end, -1, -1
     x[0], x[1], x[2], x[3] = xt
-    return k1, -1, -1
+    return k1, -1, -1, -1
 
 
 @compiled(inline="always")

@@ -30,8 +30,9 @@ from heli2dof.controllers.interface import (
 from heli2dof.controllers.pair import ControllerPair, pair_signal_names
 from heli2dof.engine.kernel import hold_sample, measure_into, run_samples
 from heli2dof.engine.result import SimulationResult
-from heli2dof.engine.simulate import allocate_outputs, kernel_inputs
+from heli2dof.engine.simulate import allocate_outputs, kernel_inputs, reference_overflow
 from heli2dof.params import V_PITCH_MAX, V_YAW_MAX
+from heli2dof.references import reference_rows
 from heli2dof.scenario import Scenario
 
 
@@ -230,12 +231,16 @@ class ClosedLoop:
         The RK4 step (counted from 1) after which the plant diverged, or -1.
 
     Any of ``x``, ``controller_state`` and ``sensor_state`` may be overwritten (in
-    place) together with ``k`` to start from a given state.
+    place) together with ``k`` to start from a given state. The compiled loop makes
+    row ``k`` of ``inputs.refs`` when it runs sample ``k`` (a prefiltered reference
+    carries its filter state in row ``k - 1``; a loop started later makes the rows
+    before first); for a class called from Python they are all computed here.
     """
 
     def __init__(self, scenario: Scenario) -> None:
         self.scenario = scenario
         self.k = 0
+        self._refs_made = 0  # rows of the references the compiled loop has made
         self.diverged_step = -1
         self.controller = None
         self._sample: PythonSample | None = None
@@ -244,12 +249,13 @@ class ClosedLoop:
             label = controller_label(scenario)
             self.controller = build_controller(scenario)
             law = compiled_law_of(self.controller, label)
-        self.inputs = kernel_inputs(scenario, law)
+        python = self.controller is not None and law is None  # reads the references first
+        self.inputs = kernel_inputs(scenario, law, evaluate_references=not python)
         self.outputs = allocate_outputs(scenario.n_samples)
         self.x = self.inputs.x0.copy()
         self.controller_state = self.inputs.state
         self.sensor_state = self.inputs.sensor_state
-        if self.controller is not None and law is None:
+        if python:
             self._signal_names: tuple[str, ...] = ()
             self._sample = PythonSample(self.controller, label)
             self._vmax = voltage_limits(scenario, self.inputs.param_rows, self.inputs.param_start)
@@ -285,9 +291,16 @@ class ClosedLoop:
             self._run_python(k_end)
             return self.diverged_step >= 0
         inp = self.inputs
-        self.k, self.diverged_step, bad = run_samples(
+        if self.k > self._refs_made:  # started later: the rows before are made first
+            k_bad, axis = reference_rows(self._refs_made, self.k, inp.ts, inp.ref_cfg, inp.refs)
+            if axis >= 0:
+                raise reference_overflow(self.scenario, axis, k_bad)
+        self.k, self.diverged_step, bad, bad_reference = run_samples(
             self.k, k_end, self.x, *inp[1:], *self.outputs
         )
+        self._refs_made = max(self._refs_made, self.k)
+        if bad_reference >= 0:
+            raise reference_overflow(self.scenario, bad_reference, self.k)
         if bad >= 0:
             raise ControllerError(
                 f"controller {controller_label(self.scenario)}: step at t = "

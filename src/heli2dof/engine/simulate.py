@@ -13,7 +13,7 @@ from heli2dof.actuator import actuator_arrays
 from heli2dof.controllers.compiled import CompiledLaw
 from heli2dof.controllers.pair import ControllerPair
 from heli2dof.engine.result import SimulationResult
-from heli2dof.references import run_references
+from heli2dof.references import reference_arrays
 from heli2dof.scenario import ControllerSpec, Scenario, ScenarioError
 from heli2dof.sensors import sensor_arrays
 
@@ -55,6 +55,7 @@ class PlantInputs(NamedTuple):
     dist_end: np.ndarray
     dist_torque: np.ndarray
     refs: np.ndarray
+    ref_cfg: np.ndarray
     sensor_cfg: np.ndarray
     sensor_state: np.ndarray
     noise: np.ndarray
@@ -62,25 +63,39 @@ class PlantInputs(NamedTuple):
     actuator_noise: np.ndarray
 
 
-def plant_inputs(scenario: Scenario, n_samples: int | None = None) -> PlantInputs:
+def reference_overflow(scenario: Scenario, axis: int, k: int) -> ScenarioError:
+    """The error of a reference (``axis`` 0: pitch, 1: yaw) that is not finite at sample ``k``."""
+    return ScenarioError(
+        f"reference.{('pitch', 'yaw')[axis]}: the reference or its derivatives overflow at "
+        f"t = {k * scenario.sample_time_s:g} s (amplitude_deg, period_s or prefilter_rad_s "
+        "too extreme)"
+    )
+
+
+def plant_inputs(
+    scenario: Scenario, n_samples: int | None = None, evaluate_references: bool = False
+) -> PlantInputs:
     """Fresh plant, disturbance, reference and sensor arrays of ``scenario``.
 
     ``n_samples`` (default ``scenario.n_samples``) sets how many samples of the
     references and the sensor noise are made; the first ``N`` of them do not depend
-    on it (a longer run's samples extend a shorter one's).
+    on it (a longer run's samples extend a shorter one's). With
+    ``evaluate_references`` the compiled loop evaluates the references as it runs
+    (:func:`heli2dof.references.reference_arrays`), which costs almost nothing
+    beside the plant; without it they are all computed here, for a caller that reads
+    them before the loop does.
     """
     n = scenario.n_samples if n_samples is None else n_samples
     ts, h = scenario.sample_time_s, scenario.step_s
     x0 = scenario.initial.to_state()
     rows, starts = parameter_schedule(scenario)
     dist = scenario.disturbances
-    refs, bad = run_references(scenario.reference_pitch, scenario.reference_yaw, n, ts)
-    for name, k in zip(("pitch", "yaw"), bad, strict=True):
+    refs, ref_cfg, bad = reference_arrays(
+        scenario.reference_pitch, scenario.reference_yaw, n, ts, evaluate_references
+    )
+    for axis, k in enumerate(bad):
         if k >= 0:
-            raise ScenarioError(
-                f"reference.{name}: the reference or its derivatives overflow at t = "
-                f"{k * ts:g} s (amplitude_deg, period_s or prefilter_rad_s too extreme)"
-            )
+            raise reference_overflow(scenario, axis, k)
     s_cfg, s_state, noise = sensor_arrays(scenario.sensor, x0, ts, n)
     actuator, actuator_noise = actuator_arrays(scenario.actuator, n)
     return PlantInputs(
@@ -93,6 +108,7 @@ def plant_inputs(scenario: Scenario, n_samples: int | None = None) -> PlantInput
         dist_end=np.array([step_index(d.t_s + d.duration_s, h) for d in dist], dtype=np.int64),
         dist_torque=np.array([[d.pitch_torque_Nm, d.yaw_torque_Nm] for d in dist]).reshape(-1, 2),
         refs=refs,
+        ref_cfg=ref_cfg,
         sensor_cfg=s_cfg,
         sensor_state=s_state,
         noise=noise,
@@ -114,6 +130,7 @@ class KernelInputs(NamedTuple):
     dist_end: np.ndarray
     dist_torque: np.ndarray
     refs: np.ndarray
+    ref_cfg: np.ndarray
     ts: float
     law: str
     params: np.ndarray
@@ -126,14 +143,18 @@ class KernelInputs(NamedTuple):
     actuator_noise: np.ndarray
 
 
-def kernel_inputs(scenario: Scenario, law: CompiledLaw | None = None) -> KernelInputs:
+def kernel_inputs(
+    scenario: Scenario, law: CompiledLaw | None = None, evaluate_references: bool = False
+) -> KernelInputs:
     """Build fresh kernel arrays for one run of ``scenario``.
 
     The controller is ``law`` (a checked :class:`CompiledLaw`, its arrays copied) when
     given, else the scenario's built-in laws (:class:`ControllerPair`). A controller
     class that runs from Python gets a placeholder (open loop) that no sample reads.
+    ``evaluate_references``: leave the references to the compiled loop
+    (:func:`plant_inputs`).
     """
-    plant = plant_inputs(scenario)
+    plant = plant_inputs(scenario, evaluate_references=evaluate_references)
     if law is None:
         spec = PLACEHOLDER if scenario.controller.is_class else scenario.controller
         pair = ControllerPair(spec, scenario.plant, scenario.sample_time_s)

@@ -30,10 +30,12 @@ from heli2dof.engine.simulate import (
     KernelInputs,
     allocate_outputs,
     kernel_inputs,
+    reference_overflow,
     require_scenario,
     simulate,
 )
 from heli2dof.jit import compiled_parallel
+from heli2dof.references import R_MODE, READ
 from heli2dof.scenario import Scenario
 
 _NEVER = np.iinfo(np.int64).max
@@ -54,6 +56,7 @@ def run_batch(
     dist_end: np.ndarray,
     dist_torque: np.ndarray,
     refs: np.ndarray,
+    ref_cfg: np.ndarray,
     ts: np.ndarray,
     law: Any,
     params: np.ndarray,
@@ -77,12 +80,12 @@ def run_batch(
     with a leading run axis of length ``B`` (arrays padded to the longest run), but
     ``law``: the runs share one compiled law (the loop is compiled for it).
     ``n_samples``, ``n_params`` and ``n_dist`` (shape (B,)) give each run's true
-    lengths; ``out_status`` (shape (B, 3), int64) receives each run's ``(n_rows,
-    diverged_step, bad_sample)``.
+    lengths; ``out_status`` (shape (B, 4), int64) receives each run's ``(n_rows,
+    diverged_step, bad_sample, bad_reference)``.
     """
     for b in prange(n_samples.size):
         n, s, d = n_samples[b], n_params[b], n_dist[b]
-        out_status[b, 0], out_status[b, 1], out_status[b, 2] = run_samples(
+        out_status[b, 0], out_status[b, 1], out_status[b, 2], out_status[b, 3] = run_samples(
             0,
             n,
             x0[b],
@@ -94,6 +97,7 @@ def run_batch(
             dist_end[b, :d],
             dist_torque[b, :d],
             refs[b, :n],
+            ref_cfg[b],
             ts[b],
             law,
             params[b],
@@ -122,6 +126,16 @@ def _stack(arrays: Sequence[np.ndarray], fill: float | int = 0) -> np.ndarray:
     return out
 
 
+def _stack_references(refs: Sequence[np.ndarray], cfgs: Sequence[np.ndarray]) -> np.ndarray:
+    """The runs' references stacked, copying only the axes computed before the loop (it
+    evaluates the others into the stack: :func:`~heli2dof.references.reference_row`)."""
+    out = np.empty((len(refs), max(r.shape[0] for r in refs), 2, 3))
+    for i, (r, cfg) in enumerate(zip(refs, cfgs, strict=True)):
+        for axis in np.flatnonzero(cfg[:, R_MODE] == READ):
+            out[i, : r.shape[0], axis] = r[:, axis]
+    return out
+
+
 def _stack_inputs(inputs: Sequence[KernelInputs]) -> list[np.ndarray]:
     """The padded arguments of :func:`run_batch` before its outputs."""
     field = {name: [getattr(i, name) for i in inputs] for name in KernelInputs._fields}
@@ -134,6 +148,7 @@ def _stack_inputs(inputs: Sequence[KernelInputs]) -> list[np.ndarray]:
         "h": np.array(field["h"], dtype=np.float64),
         "ts": np.array(field["ts"], dtype=np.float64),
         "law": field["law"][0],
+        "refs": _stack_references(field["refs"], field["ref_cfg"]),
         "param_start": _stack(field["param_start"], _NEVER),
         "dist_torque": _stack([a.reshape(-1, 2) for a in field["dist_torque"]]),
     }
@@ -221,7 +236,10 @@ class Batch:
         self._in_turn = list(laws) if self._n_threads <= 1 else []
         self._groups: list[_Group] = []
         if self._n_threads > 1:
-            inputs = {i: kernel_inputs(self.scenarios[i], law) for i, law in laws.items()}
+            inputs = {
+                i: kernel_inputs(self.scenarios[i], law, evaluate_references=True)
+                for i, law in laws.items()
+            }
             groups: dict[tuple, list[int]] = {}
             for i, inp in inputs.items():
                 shape = (inp.law, inp.refs.shape[0], inp.params.size, inp.state.size)
@@ -263,8 +281,11 @@ class Batch:
     def results(self) -> list[SimulationResult | ControllerError]:
         """Each scenario's result (or its controller's error), in order, after :meth:`run`."""
         for group in self._groups:
-            for i, refs, outputs, signals, (n_rows, div_step, bad) in group.results():
+            for i, refs, outputs, signals, status in group.results():
                 s = self.scenarios[i]
+                n_rows, div_step, bad, bad_reference = status
+                if bad_reference >= 0:
+                    raise reference_overflow(s, bad_reference, n_rows)
                 if bad >= 0:
                     self._failed(
                         i,
@@ -291,22 +312,23 @@ class _Group:
         self, runs: list[int], inputs: Sequence[KernelInputs], names: list[tuple[str, ...]]
     ) -> None:
         self.runs, self.names = runs, names
-        self.refs = [inp.refs for inp in inputs]  # a result keeps its own references
         self.args: list[np.ndarray] | None = _stack_inputs(inputs)
-        self.signals = self.args[_SIGNALS]  # the loop fills each run's rows
+        self.refs = self.args[_REFS]  # the loop fills each run's rows of these two
+        self.signals = self.args[_SIGNALS]
         n_max = int(self.args[0].max())
         self.outputs = allocate_outputs(n_max, (len(inputs),))
-        self.status = np.zeros((len(inputs), 3), dtype=np.int64)
+        self.status = np.zeros((len(inputs), 4), dtype=np.int64)
 
     def run(self) -> None:
-        """The compiled parallel loop over the group's runs; the stacked inputs are then freed."""
+        """The compiled parallel loop over the group's runs; the stacked inputs (but the
+        references and signals) are then freed."""
         with numba.parallel_chunksize(1):  # runs of unequal cost: hand them out one by one
             run_batch(*self.args, *self.outputs, self.status)
         self.args = None
 
     def results(self) -> Iterator[tuple[int, np.ndarray, tuple[np.ndarray, ...], Any, tuple]]:
         """``(scenario index, references, outputs, signals(n_rows), (n_rows, diverged_step,
-        bad_sample))`` of each run."""
+        bad_sample, bad_reference))`` of each run."""
         for b, i in enumerate(self.runs):
             outputs = tuple(o[b] for o in self.outputs)
             table, names = self.signals[b], self.names[b]
@@ -317,8 +339,9 @@ class _Group:
             yield i, self.refs[b], outputs, signals, tuple(int(v) for v in self.status[b])
 
 
-_SIGNALS = 3 + KernelInputs._fields.index("signals")
-"""Index of the stacked signals among :func:`run_batch`'s arguments (after the lengths)."""
+_REFS, _SIGNALS = (3 + KernelInputs._fields.index(name) for name in ("refs", "signals"))
+"""Indices of the stacked references and signals among :func:`run_batch`'s arguments
+(after the lengths)."""
 
 
 def _compiled_law(scenario: Scenario) -> CompiledLaw | None:
