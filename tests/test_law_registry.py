@@ -151,6 +151,45 @@ def test_simulate_many_runs_compiled_laws_in_the_parallel_batch(tmp_path, monkey
         assert np.array_equal(a.x, m.x) and np.array_equal(a.voltages, m.voltages)
 
 
+ALLOCATING = """
+import numpy as np
+from heli2dof.controllers.compiled import CompiledLaw, law_step
+
+
+@law_step
+def step(t_s, y, ref, params, state, signals):
+    e = np.array([ref[0, 0] - y[0], y[1]])  # a new array: needs numba's reference counting
+    return 20.0 * e[0] - 4.0 * e[1] + 6.0, 0.0
+
+
+class Law:
+    def reset(self, context):
+        pass
+
+    def compiled_law(self):
+        return CompiledLaw(step, np.zeros(0))
+"""
+
+
+def test_a_law_that_allocates_is_called_and_one_that_does_not_is_inlined(tmp_path) -> None:
+    """The loop inlines a user's law unless it allocates; either way the same arithmetic
+    gives the same run, bit for bit."""
+    from heli2dof.controllers.compiled import _FUNCTIONS, _loop_versions
+
+    (tmp_path / "allocating.py").write_text(ALLOCATING, encoding="utf-8")
+    runs = {}
+    for cls in (_law_file(tmp_path, "inlined", 20.0), "allocating.py:Law"):
+        scenario = parse_scenario({**SCENARIO, "controller": {"class": cls}}, folder=tmp_path)
+        loop = ClosedLoop(scenario)
+        loop.run()
+        step, _ = _loop_versions(loop.inputs.law)
+        runs[cls.partition(".")[0]] = (step is _FUNCTIONS[loop.inputs.law].step, loop.result())
+    (inlined_called, inlined), (allocating_called, allocating) = runs["inlined"], runs["allocating"]
+    assert not inlined_called and allocating_called
+    assert np.array_equal(inlined.x, allocating.x)
+    assert np.array_equal(inlined.voltages, allocating.voltages)
+
+
 def test_a_law_key_is_the_same_in_every_process(tmp_path) -> None:
     """The first process compiles the law's file from source, the next loads its .pyc: the
     key (and so the cached loop) is the same (it once was not, and the loop compiled twice)."""

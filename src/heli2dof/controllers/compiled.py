@@ -44,7 +44,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numba import types
+from numba import njit, types
+from numba.core.errors import NumbaError
 from numba.extending import overload, typeof_impl
 
 from heli2dof.controllers.interface import ControllerError
@@ -106,8 +107,36 @@ def register_functions(key: str, step: Any, applied: Any, checked: bool) -> LawK
     return LawKey(key)
 
 
-def _registered(key: Any) -> _Functions | None:
-    return _FUNCTIONS[key.literal_value] if isinstance(key, types.StringLiteral) else None
+def _inlinable(fn: Any, signature: Any) -> bool:
+    """Whether a law's function also compiles without numba's reference counting, as
+    the loop is compiled (it allocates no arrays), so that the loop can inline it."""
+    try:
+        njit(_nrt=False, error_model="numpy")(fn.py_func).compile(signature.args)
+    except NumbaError:
+        return False
+    return True
+
+
+@functools.cache
+def _loop_versions(key: str) -> tuple[Any, Any]:
+    """The ``step`` and ``applied`` that the loop compiled for ``key`` calls.
+
+    A user's law is inlined when it allocates nothing (inlining saves passing its
+    arrays at every call, about 4 % of a 1 ms-sample run); one that allocates is
+    called as it is compiled. Decided only when a loop is compiled for the law (a
+    cached loop does not ask), at the cost of compiling its functions once more. The
+    built-in laws are inlined functions already.
+    """
+    law = _FUNCTIONS[key]
+    pair = ((law.step, STEP_SIGNATURE), (law.applied, APPLIED_SIGNATURE))
+    if law.checked and all(_inlinable(fn, sig) for fn, sig in pair):
+        return tuple(compiled(inline="always")(fn.py_func) for fn, _ in pair)
+    return law.step, law.applied
+
+
+def _registered(key: Any) -> tuple[Any, Any] | None:
+    """The loop's ``(step, applied)`` of a literal key (:func:`_loop_versions`), else None."""
+    return _loop_versions(key.literal_value) if isinstance(key, types.StringLiteral) else None
 
 
 def call_step(key, t_s, y, ref, params, state, signals):
@@ -128,10 +157,10 @@ def checks_voltages(key) -> bool:
 
 @overload(call_step, inline="always")
 def _overload_call_step(key, t_s, y, ref, params, state, signals):  # noqa: ARG001
-    law = _registered(key)
-    if law is None:
+    functions = _registered(key)
+    if functions is None:
         return None
-    step = law.step
+    step = functions[0]
 
     def impl(key, t_s, y, ref, params, state, signals):  # noqa: ARG001
         return step(t_s, y, ref, params, state, signals)
@@ -141,10 +170,10 @@ def _overload_call_step(key, t_s, y, ref, params, state, signals):  # noqa: ARG0
 
 @overload(call_applied, inline="always")
 def _overload_call_applied(key, v_pitch_V, v_yaw_V, clipped_pitch, clipped_yaw, params, state):  # noqa: ARG001
-    law = _registered(key)
-    if law is None:
+    functions = _registered(key)
+    if functions is None:
         return None
-    applied = law.applied
+    applied = functions[1]
 
     def impl(key, v_pitch_V, v_yaw_V, clipped_pitch, clipped_yaw, params, state):  # noqa: ARG001
         applied(v_pitch_V, v_yaw_V, clipped_pitch, clipped_yaw, params, state)
@@ -154,10 +183,9 @@ def _overload_call_applied(key, v_pitch_V, v_yaw_V, clipped_pitch, clipped_yaw, 
 
 @overload(checks_voltages, inline="always")
 def _overload_checks_voltages(key):  # noqa: ARG001
-    law = _registered(key)
-    if law is None:
+    if not isinstance(key, types.StringLiteral):
         return None
-    checked = law.checked
+    checked = _FUNCTIONS[key.literal_value].checked
 
     def impl(key):  # noqa: ARG001
         return checked
