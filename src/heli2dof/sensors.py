@@ -36,7 +36,7 @@ def counts_to_angle(counts: float, counts_per_rev: int) -> float:
 
 
 def sensor_arrays(
-    spec: SensorSpec, x0: np.ndarray, ts: float, n_samples: int
+    spec: SensorSpec, x0: np.ndarray, ts: float, n_samples: int, empty_if_silent: bool = False
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Config, initial filter state and the angle noise of a run.
 
@@ -46,7 +46,9 @@ def sensor_arrays(
     state : ndarray, shape (4,)
         Filtered angles and rates, started at rest at the initial angles.
     noise : ndarray, shape (n_samples, 2)
-        Pitch and yaw angle noise (rad) at each sample, from ``numpy.random.default_rng(seed)``.
+        Pitch and yaw angle noise (rad) at each sample, from ``numpy.random.default_rng(seed)``;
+        without noise, zeros, or with ``empty_if_silent`` shape (0, 2) (for a reader
+        that uses :func:`angle_noise`).
     """
     cfg = np.zeros(N_SENSOR_CFG)
     cfg[S_MODE] = SENSOR_CODES[spec.model]
@@ -58,10 +60,18 @@ def sensor_arrays(
     cfg[S_TS] = ts
     state = np.array([x0[0], 0.0, x0[2], 0.0])
     sd = np.radians([spec.noise_pitch_deg, spec.noise_yaw_deg])
-    noise = np.zeros((n_samples, 2))
+    noise = np.zeros((0 if empty_if_silent else n_samples, 2))
     if sd.any():
         noise = np.random.default_rng(spec.seed).standard_normal((n_samples, 2)) * sd
     return cfg, state, noise
+
+
+@compiled(inline="always")
+def angle_noise(noise: np.ndarray, k: int) -> tuple[float, float]:
+    """The pitch and yaw angle noise (rad) at sample ``k``: 0 for an empty ``noise``."""
+    if noise.shape[0] == 0:
+        return 0.0, 0.0
+    return noise[k, 0], noise[k, 1]
 
 
 @compiled(inline="always")

@@ -27,7 +27,7 @@ from heli2dof.jit import compiled
 from heli2dof.model.dynamics import input_torques, state_derivative
 from heli2dof.params import MASS, V_PITCH_MAX, V_YAW_MAX
 from heli2dof.references import reference_row
-from heli2dof.sensors import measure
+from heli2dof.sensors import angle_noise, measure
 
 MAX_RATE_RAD_S = 1000.0
 """A rate above this (rad/s) counts as divergence."""
@@ -183,15 +183,15 @@ def record_and_hold(
     actuator: np.ndarray,
     actuator_noise: np.ndarray,
 ) -> tuple[tuple[float, float, float, float], int, bool]:
-    """Write row ``k`` (state, commanded voltages, ``[NaN, true mass]``: an estimate is a
-    controller's signal, clipping), then hold the actuator's output for the sample
+    """Write row ``k`` (state, commanded voltages, true mass: an estimate is a controller's
+    signal, clipping), then hold the actuator's output for the sample
     (:mod:`heli2dof.actuator`; ``actuator`` advances).
 
     Returns :func:`hold_actuated`'s ``(x, steps, diverged)`` for the sample.
     """
     out_x[k, 0], out_x[k, 1], out_x[k, 2], out_x[k, 3] = x
     out_v[k, 0], out_v[k, 1] = vp, vy
-    out_mass[k, 0], out_mass[k, 1] = math.nan, mass_true
+    out_mass[k] = mass_true
     out_clipped[k, 0], out_clipped[k, 1] = cp, cy
     i0 = k * substeps
     ap, ay = amplifier_output(actuator, k, vp, vy, actuator_noise, v_max_pitch, v_max_yaw)
@@ -265,12 +265,13 @@ def run_samples(
         ``state`` is updated and row ``k`` of ``signals`` (shape (N, S)) is filled at
         sample ``k``.
     sensor_cfg, sensor_state, noise : ndarray
-        Sensor arrays (:func:`heli2dof.sensors.sensor_arrays`); ``sensor_state`` is updated.
+        Sensor arrays (:func:`heli2dof.sensors.sensor_arrays`; ``noise`` may be empty
+        for a sensor without noise); ``sensor_state`` is updated.
     actuator, actuator_noise : ndarray
         Actuator arrays (:func:`heli2dof.actuator.actuator_arrays`); ``actuator`` is updated.
-    out_x, out_v, out_mass, out_clipped : ndarray, shapes (N, 4), (N, 2), (N, 2), (N, 2)
+    out_x, out_v, out_mass, out_clipped : ndarray, shapes (N, 4), (N, 2), (N,), (N, 2)
         Row ``k`` is written at sample ``k``: true state at ``t_k``, commanded voltages,
-        ``[NaN, mass_true]`` (an estimate is a signal) and whether each voltage was clipped.
+        the true mass (an estimate is a signal) and whether each voltage was clipped.
 
     Returns
     -------
@@ -287,7 +288,8 @@ def run_samples(
     for k in range(k0, k1):
         seg = segment(param_start, seg, k * substeps)
         p = param_rows[seg]
-        xm = measure(sensor_cfg, sensor_state, xt, noise[k, 0], noise[k, 1], k == 0)
+        noise_p, noise_y = angle_noise(noise, k)
+        xm = measure(sensor_cfg, sensor_state, xt, noise_p, noise_y, k == 0)
         mp, my = p[V_PITCH_MAX], p[V_YAW_MAX]
         bad_axis = reference_row(k, ts, ref_cfg, refs)
         if bad_axis >= 0:

@@ -250,7 +250,7 @@ class ClosedLoop:
             self.controller = build_controller(scenario)
             law = compiled_law_of(self.controller, label)
         python = self.controller is not None and law is None  # reads the references first
-        self.inputs = kernel_inputs(scenario, law, evaluate_references=not python)
+        self.inputs = kernel_inputs(scenario, law, compiled_loop=not python)
         self.outputs = allocate_outputs(scenario.n_samples)
         self.x = self.inputs.x0.copy()
         self.controller_state = self.inputs.state

@@ -97,7 +97,9 @@ class SimulationResult:
         """Wrap the kernel's output arrays (the first ``n_rows`` samples)."""
         x, v, mass, clipped = (a[:n_rows] for a in outputs)
         signals = dict(signals or {})
-        mass_hat = signals.pop(MASS_SIGNAL, mass[:, 0])  # the law's estimate, else NaN
+        mass_hat = signals.pop(MASS_SIGNAL, None)  # the law's estimate, else NaN
+        if mass_hat is None:
+            mass_hat = np.full(n_rows, np.nan)
         return cls(
             scenario=scenario,
             t=_frozen(np.arange(n_rows) * scenario.sample_time_s),
@@ -106,7 +108,7 @@ class SimulationResult:
             voltages=_frozen(v),
             clipped=_frozen(clipped),
             mass_hat=_frozen(mass_hat),
-            mass_true=_frozen(mass[:, 1]),
+            mass_true=_frozen(mass),
             diverged=diverged_step >= 0,
             diverged_at_s=diverged_step * scenario.step_s if diverged_step >= 0 else None,
             signals={k: _frozen(v) for k, v in signals.items()},

@@ -73,17 +73,20 @@ def reference_overflow(scenario: Scenario, axis: int, k: int) -> ScenarioError:
 
 
 def plant_inputs(
-    scenario: Scenario, n_samples: int | None = None, evaluate_references: bool = False
+    scenario: Scenario, n_samples: int | None = None, compiled_loop: bool = False
 ) -> PlantInputs:
     """Fresh plant, disturbance, reference and sensor arrays of ``scenario``.
 
     ``n_samples`` (default ``scenario.n_samples``) sets how many samples of the
     references and the sensor noise are made; the first ``N`` of them do not depend
-    on it (a longer run's samples extend a shorter one's). With
-    ``evaluate_references`` the compiled loop evaluates the references as it runs
-    (:func:`heli2dof.references.reference_arrays`), which costs almost nothing
-    beside the plant; without it they are all computed here, for a caller that reads
-    them before the loop does.
+    on it (a longer run's samples extend a shorter one's).
+
+    ``compiled_loop``: the arrays are for :func:`~heli2dof.engine.kernel.run_samples`
+    alone, which evaluates the references as it runs
+    (:func:`heli2dof.references.reference_arrays`; beside the plant that costs almost
+    nothing) and reads no noise array for a sensor without noise. Without it the
+    references are all computed here and the noise has a row per sample, for callers
+    that read them themselves.
     """
     n = scenario.n_samples if n_samples is None else n_samples
     ts, h = scenario.sample_time_s, scenario.step_s
@@ -91,12 +94,12 @@ def plant_inputs(
     rows, starts = parameter_schedule(scenario)
     dist = scenario.disturbances
     refs, ref_cfg, bad = reference_arrays(
-        scenario.reference_pitch, scenario.reference_yaw, n, ts, evaluate_references
+        scenario.reference_pitch, scenario.reference_yaw, n, ts, compiled_loop
     )
     for axis, k in enumerate(bad):
         if k >= 0:
             raise reference_overflow(scenario, axis, k)
-    s_cfg, s_state, noise = sensor_arrays(scenario.sensor, x0, ts, n)
+    s_cfg, s_state, noise = sensor_arrays(scenario.sensor, x0, ts, n, compiled_loop)
     actuator, actuator_noise = actuator_arrays(scenario.actuator, n)
     return PlantInputs(
         x0=x0,
@@ -144,17 +147,16 @@ class KernelInputs(NamedTuple):
 
 
 def kernel_inputs(
-    scenario: Scenario, law: CompiledLaw | None = None, evaluate_references: bool = False
+    scenario: Scenario, law: CompiledLaw | None = None, compiled_loop: bool = False
 ) -> KernelInputs:
     """Build fresh kernel arrays for one run of ``scenario``.
 
     The controller is ``law`` (a checked :class:`CompiledLaw`, its arrays copied) when
     given, else the scenario's built-in laws (:class:`ControllerPair`). A controller
     class that runs from Python gets a placeholder (open loop) that no sample reads.
-    ``evaluate_references``: leave the references to the compiled loop
-    (:func:`plant_inputs`).
+    ``compiled_loop``: the arrays are for the compiled loop alone (:func:`plant_inputs`).
     """
-    plant = plant_inputs(scenario, evaluate_references=evaluate_references)
+    plant = plant_inputs(scenario, compiled_loop=compiled_loop)
     if law is None:
         spec = PLACEHOLDER if scenario.controller.is_class else scenario.controller
         pair = ControllerPair(spec, scenario.plant, scenario.sample_time_s)
@@ -167,7 +169,7 @@ def kernel_inputs(
         law=key,
         params=params,
         state=state,
-        signals=np.zeros((plant.refs.shape[0], len(names))),
+        signals=np.empty((plant.refs.shape[0], len(names))),  # the loop writes each row
     )
 
 
@@ -177,7 +179,7 @@ def allocate_outputs(
     """Output arrays of :func:`~heli2dof.engine.kernel.run_samples` for ``n`` samples
     (with leading axes ``runs`` for a batch). The kernel writes every element of a
     sample it runs, except the clipping flags, which start false."""
-    x, v, mass = np.empty((*runs, n, 4)), np.empty((*runs, n, 2)), np.empty((*runs, n, 2))
+    x, v, mass = np.empty((*runs, n, 4)), np.empty((*runs, n, 2)), np.empty((*runs, n))
     return x, v, mass, np.zeros((*runs, n, 2), dtype=np.bool_)
 
 

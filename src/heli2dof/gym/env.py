@@ -330,7 +330,7 @@ class Heli2DOFEnv(gymnasium.Env):
         self._voltage[1] = self._action[1] * p.v_yaw_max_V
         out_x, out_v, out_mass, out_clipped = self._outputs
         out_x[k], out_v[k], out_clipped[k] = self._x, self._voltage, (cp, cy)
-        out_mass[k] = np.nan, p.mass_kg
+        out_mass[k] = p.mass_kg
         self._rig.step(self._voltage[0], self._voltage[1])
         self._rig.measure(self._y, first=False)
         self._x[:] = self._y

@@ -149,6 +149,7 @@ def _stack_inputs(inputs: Sequence[KernelInputs]) -> list[np.ndarray]:
         "ts": np.array(field["ts"], dtype=np.float64),
         "law": field["law"][0],
         "refs": _stack_references(field["refs"], field["ref_cfg"]),
+        "signals": np.empty((len(inputs), *field["signals"][0].shape)),  # the loop writes them
         "param_start": _stack(field["param_start"], _NEVER),
         "dist_torque": _stack([a.reshape(-1, 2) for a in field["dist_torque"]]),
     }
@@ -237,7 +238,7 @@ class Batch:
         self._groups: list[_Group] = []
         if self._n_threads > 1:
             inputs = {
-                i: kernel_inputs(self.scenarios[i], law, evaluate_references=True)
+                i: kernel_inputs(self.scenarios[i], law, compiled_loop=True)
                 for i, law in laws.items()
             }
             groups: dict[tuple, list[int]] = {}
