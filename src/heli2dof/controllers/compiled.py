@@ -13,8 +13,7 @@ The two functions, in numba's nopython subset::
     def step(t_s, y, ref, params, state, signals):
         # t_s: float (s); y: tuple (pitch, pitch_rate, yaw, yaw_rate) (rad, rad/s);
         # ref: float64[2, 3] pitch and yaw (r, r', r''); params, state: float64[:]
-        # (state may be updated); signals: float64[len(signal_names)] to fill
-        # (each sample's start at 0).
+        # (state may be updated); signals: float64[len(signal_names)] to fill.
         return v_pitch_V, v_yaw_V          # before the amplifier limits
 
     @law_applied
@@ -297,8 +296,6 @@ def _law_voltages(
     Returns the held voltages (V), whether each was clipped, and False (with the
     raw voltages, nothing applied) when a checked law returned a non-finite voltage.
     """
-    for j in range(signals.size):  # a signal that the step does not write is 0
-        signals[j] = 0.0
     vp, vy = call_step(key, t_s, y, ref, params, state, signals)
     if checks_voltages(key) and not (math.isfinite(vp) and math.isfinite(vy)):
         return vp, vy, False, False, False

@@ -169,7 +169,7 @@ def kernel_inputs(
         law=key,
         params=params,
         state=state,
-        signals=np.empty((plant.refs.shape[0], len(names))),  # the loop writes each row
+        signals=np.zeros((plant.refs.shape[0], len(names))),
     )
 
 

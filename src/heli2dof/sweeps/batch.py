@@ -149,7 +149,7 @@ def _stack_inputs(inputs: Sequence[KernelInputs]) -> list[np.ndarray]:
         "ts": np.array(field["ts"], dtype=np.float64),
         "law": field["law"][0],
         "refs": _stack_references(field["refs"], field["ref_cfg"]),
-        "signals": np.empty((len(inputs), *field["signals"][0].shape)),  # the loop writes them
+        "signals": np.zeros((len(inputs), *field["signals"][0].shape)),  # the loop fills them
         "param_start": _stack(field["param_start"], _NEVER),
         "dist_torque": _stack([a.reshape(-1, 2) for a in field["dist_torque"]]),
     }
