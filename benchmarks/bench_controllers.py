@@ -246,8 +246,8 @@ def sweep_per_run() -> dict[str, float]:
 def main() -> None:
     default = loop_ratios(0.001, 15)  # before retain_freed_memory: what a Python program gets
     retain_freed_memory()  # as the heli2dof command does
-    fast = loop_ratios(0.001, 15)
-    slow = loop_ratios(0.05, 30)
+    fast = loop_ratios(0.001, 41)
+    slow = loop_ratios(0.05, 41)
     over = python_overhead(10)
     sweep = sweep_per_run()
     ms = 1e3
