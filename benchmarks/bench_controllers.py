@@ -277,7 +277,7 @@ def main() -> None:
         f"**{slow['user'] / slow['hand_lqr']:.2f}** | <= 1.3 / <= 1.15 |",
         "",
         "Measured after `heli2dof.memory.retain_freed_memory()`, as the `heli2dof` command",
-        "runs. Without it (a Python program's default glibc malloc), each run's ~9 MB of",
+        "runs. Without it (a Python program's default glibc malloc), each run's ~8 MB of",
         "arrays are fresh pages faulted in by the kernel; at Ts = 1 ms in the same run:",
         f"built-in {default['builtin'] * ms:.2f} ms vs hand-written {default['hand'] * ms:.2f} ms"
         f" (**{default['builtin'] / default['hand']:.2f}**), compiled user law "

@@ -1,6 +1,6 @@
 """Keeping freed memory in the process, so that run after run does not fault it back in.
 
-A 60 s run at Ts = 1 ms allocates about 9 MB of arrays (references, outputs, the
+A 60 s run at Ts = 1 ms allocates about 8 MB of arrays (references, outputs, the
 result). glibc's ``malloc`` serves such sizes with ``mmap`` or gives the freed top of
 the heap back to the system, so the next run's arrays are fresh pages, each zeroed
 by the kernel on first touch: about 2.4 ms of a 9 ms run here
