@@ -23,6 +23,10 @@ harmonic by the same amount, which is what system identification wants.
 An optional prefilter (critically damped, second order, natural frequency
 ``prefilter_rad_s``) smooths any shape; it is discretised by backward Euler at the
 controller's sample time and starts at rest at ``r(0)``.
+
+The compiled closed loop evaluates a run's references sample by sample as it runs
+(:func:`reference_row`, configured by :func:`reference_arrays`); the functions here
+that compute them all at once give the same numbers, bit for bit.
 """
 
 from __future__ import annotations
