@@ -210,3 +210,59 @@ def test_a_law_key_is_the_same_in_every_process(tmp_path) -> None:
     ]
     assert list((tmp_path / "__pycache__").glob("stable.*.pyc"))  # the second loaded it
     assert keys[0].startswith("law:") and keys[0] == keys[1]
+
+
+FACTORY = """
+from numba import njit
+from heli2dof.controllers.compiled import STEP_SIGNATURE, law_step
+
+GAIN = {gain}
+S = law_step
+
+
+def make(a, b):
+    @law_step
+    def step(t_s, y, ref, params, state, signals):
+        return a - y[0], b
+
+    return step
+
+
+ONE, TWO = S(lambda a, b, c, d, e, f: (1.0, 0.0)), S(lambda a, b, c, d, e, f: (2.0, 0.0))
+
+
+@law_step
+def with_global(t_s, y, ref, params, state, signals):
+    return GAIN * y[0], 0.0
+
+
+@njit(STEP_SIGNATURE)  # numba's own options (error_model="python"), not law_step's
+def own_options(t_s, y, ref, params, state, signals):
+    return 1.0 / params[0], 0.0
+"""
+
+
+def _import(path: Path, name: str):
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_laws_that_can_compile_differently_never_share_a_key(tmp_path) -> None:
+    """Found in review: closures of one factory, lambdas on one line and a file edited
+    after its import got one key (and so one cached loop) for different code."""
+    from heli2dof.controllers.digest import code_digest
+
+    path = tmp_path / "factory.py"
+    path.write_text(FACTORY.format(gain=2.0), encoding="utf-8")
+    m = _import(path, "factory_a")
+    keys = [code_digest(m.make(a, b)) for a, b in ((1.5, 20.0), (1.52, 0.0), (1.5, 20.0))]
+    assert keys[0] != keys[1] and keys[0] == keys[2]  # same values, same key
+    assert code_digest(m.ONE) != code_digest(m.TWO)
+    loaded = code_digest(m.with_global)
+    path.write_text(FACTORY.format(gain=3.0), encoding="utf-8")  # edited after the import
+    code_digest.cache_clear()
+    fresh = _import(path, "factory_a")  # what a new process loads, under the same name
+    assert code_digest(m.with_global) not in (loaded, code_digest(fresh.with_global))
+

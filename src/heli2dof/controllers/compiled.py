@@ -36,11 +36,8 @@ of its functions' code and of the file that defines them, so an edit compiles an
 from __future__ import annotations
 
 import functools
-import hashlib
-import inspect
 import math
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -48,6 +45,7 @@ from numba import njit, types
 from numba.core.errors import NumbaError
 from numba.extending import overload, typeof_impl
 
+from heli2dof.controllers.digest import code_digest
 from heli2dof.controllers.interface import ControllerError
 from heli2dof.jit import compiled
 
@@ -64,13 +62,15 @@ APPLIED_SIGNATURE = types.none(_F8, _F8, types.boolean, types.boolean, _VECTOR, 
 
 
 def law_step(fn: Any) -> Any:
-    """Compile ``fn`` as a law's step (:data:`STEP_SIGNATURE`), cached on disk."""
-    return compiled(signature=STEP_SIGNATURE)(fn)
+    """Compile ``fn`` as a law's step (:data:`STEP_SIGNATURE`), cached on disk unless it is
+    a closure (numba cannot load a closure from its cache in another process)."""
+    return compiled(signature=STEP_SIGNATURE, cache=fn.__closure__ is None)(fn)
 
 
 def law_applied(fn: Any) -> Any:
-    """Compile ``fn`` as a law's applied (:data:`APPLIED_SIGNATURE`), cached on disk."""
-    return compiled(signature=APPLIED_SIGNATURE)(fn)
+    """Compile ``fn`` as a law's applied (:data:`APPLIED_SIGNATURE`), cached on disk
+    unless it is a closure (as :func:`law_step`)."""
+    return compiled(signature=APPLIED_SIGNATURE, cache=fn.__closure__ is None)(fn)
 
 
 @law_applied
@@ -191,34 +191,6 @@ def _overload_checks_voltages(key):  # noqa: ARG001
         return checked
 
     return impl
-
-
-_PLAIN = (int, float, bool, str, bytes, type(None))
-
-
-@functools.cache
-def code_digest(*functions: Any) -> str:
-    """A hash of the functions' names, of the files that define them and of the plain
-    values they close over: the same in every process for the same source.
-
-    (Not of their code objects: ``marshal`` writes a code object compiled from source
-    differently from the same one loaded from a ``.pyc``, so a law's key changed
-    between the first two runs and its loop compiled twice.) A function without a
-    file, or one that closes over anything but plain values, gets a key of its own in
-    each process: its loop is compiled anew rather than loaded from the disk cache.
-    """
-    digest = hashlib.sha256()
-    for fn in functions:
-        py = getattr(fn, "py_func", fn)
-        digest.update(f"{py.__module__}.{py.__qualname__}:{py.__code__.co_firstlineno}".encode())
-        for cell in py.__closure__ or ():
-            value = cell.cell_contents
-            digest.update(repr(value if isinstance(value, _PLAIN) else id(value)).encode())
-        try:
-            digest.update(Path(inspect.getsourcefile(py) or "").read_bytes())
-        except (TypeError, OSError):  # no file (typed in a session): never reuse
-            digest.update(str(id(py)).encode())
-    return digest.hexdigest()[:16]
 
 
 @dataclass(frozen=True)

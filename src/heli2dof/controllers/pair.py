@@ -26,12 +26,8 @@ import functools
 
 import numpy as np
 
-from heli2dof.controllers.compiled import (
-    CompiledController,
-    LawKey,
-    code_digest,
-    register_functions,
-)
+from heli2dof.controllers.compiled import CompiledController, LawKey, register_functions
+from heli2dof.controllers.digest import code_digest
 from heli2dof.controllers.laws import TORQUE, axis_laws
 from heli2dof.jit import compiled
 from heli2dof.params import K_PP, K_PY, K_YP, K_YY, N_PARAMS, PlantParams

@@ -1,0 +1,109 @@
+"""The digest in a compiled law's key: everything that decides the law's machine code.
+
+numba compiles a function from its code, the values it closes over, the globals it
+reads (frozen at compile time) and the functions it calls. :func:`code_digest`
+hashes all of these, and the bytes of the files that define them:
+
+- two laws that could compile differently never share a key (and so never share
+  machine code in the disk cache), even two closures of one factory, or a file edited
+  after its module was imported;
+- the same source gives the same key in every process, so a law's loop is compiled
+  once and then loaded. (``marshal`` bytes would not do: a code object compiled from
+  source and the same one loaded from a ``.pyc`` marshal differently.)
+
+A value it cannot hash by content gets hashed by its id. Content here means numbers,
+strings, tuples of them, numpy arrays, modules (by name) and functions (by their own
+digest). With an id the key belongs to one process: the law's loop is compiled anew in
+each process instead of loaded.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import inspect
+import types
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+_SCALARS = (bool, int, float, complex, str, bytes, type(None), np.generic)
+
+
+@functools.cache
+def code_digest(*functions: Any) -> str:
+    """A hash of the functions (numba dispatchers or plain), as the module docstring says."""
+    digest = hashlib.sha256()
+    seen: set[int] = set()
+    for fn in functions:
+        _function(fn, digest, seen)
+    return digest.hexdigest()[:16]
+
+
+def _put(digest: Any, *parts: str) -> None:
+    for part in parts:  # length-prefixed: no two sequences of parts hash alike
+        data = part.encode()
+        digest.update(b"%d:" % len(data) + data)
+
+
+def _function(fn: Any, digest: Any, seen: set[int]) -> str:
+    py = getattr(fn, "py_func", fn)
+    name = f"{py.__module__}.{py.__qualname__}"
+    if id(py) in seen:  # called twice, or recursion
+        return name
+    seen.add(id(py))
+    _put(digest, "function", name)
+    _code(py.__code__, digest)
+    cells = [_value(cell.cell_contents, digest, seen) for cell in py.__closure__ or ()]
+    _put(digest, "closure", *cells)
+    for global_name in sorted(_names(py.__code__)):
+        if global_name in py.__globals__:
+            _put(digest, "global", global_name, _value(py.__globals__[global_name], digest, seen))
+    try:
+        digest.update(Path(inspect.getsourcefile(py) or "").read_bytes())
+    except (TypeError, OSError):  # no file (typed in a session): this process's own key
+        _put(digest, f"id:{id(py)}")
+    return name
+
+
+def _code(code: types.CodeType, digest: Any) -> None:
+    _put(digest, "code", code.co_code.hex(), repr(code.co_names), repr(code.co_varnames),
+         repr(code.co_freevars), repr(code.co_cellvars))  # fmt: skip
+    for const in code.co_consts:
+        if isinstance(const, types.CodeType):
+            _code(const, digest)
+        else:
+            _put(digest, "const", _constant(const))
+
+
+def _constant(const: Any) -> str:
+    if isinstance(const, frozenset):  # its order follows string hashing, which varies
+        return "frozenset" + repr(sorted(_constant(c) for c in const))
+    if isinstance(const, tuple):
+        return "(" + ",".join(_constant(c) for c in const) + ")"
+    return repr(const)
+
+
+def _names(code: types.CodeType) -> set[str]:
+    """The global (and attribute) names that ``code`` and its nested code objects use."""
+    names = set(code.co_names)
+    for const in code.co_consts:
+        if isinstance(const, types.CodeType):
+            names |= _names(const)
+    return names
+
+
+def _value(value: Any, digest: Any, seen: set[int]) -> str:
+    if isinstance(value, _SCALARS):
+        return f"{type(value).__name__}:{value!r}"
+    if isinstance(value, tuple):
+        return "(" + ",".join(_value(v, digest, seen) for v in value) + ")"
+    if isinstance(value, np.ndarray):
+        data = hashlib.sha256(np.ascontiguousarray(value).tobytes()).hexdigest()
+        return f"array:{value.dtype.str}:{value.shape}:{data}"
+    if isinstance(value, types.ModuleType):
+        return f"module:{value.__name__}"
+    if isinstance(getattr(value, "py_func", value), types.FunctionType):
+        return "function:" + _function(value, digest, seen)
+    return f"id:{id(value)}"
