@@ -266,3 +266,14 @@ def test_laws_that_can_compile_differently_never_share_a_key(tmp_path) -> None:
     fresh = _import(path, "factory_a")  # what a new process loads, under the same name
     assert code_digest(m.with_global) not in (loaded, code_digest(fresh.with_global))
 
+
+def test_a_law_with_its_own_numba_options_is_called_not_inlined(tmp_path) -> None:
+    from heli2dof.controllers.compiled import _FUNCTIONS, CompiledLaw, _loop_versions
+
+    path = tmp_path / "options.py"
+    path.write_text(FACTORY.format(gain=2.0), encoding="utf-8")
+    m = _import(path, "options_a")
+    own = CompiledLaw(m.own_options, np.zeros(1)).checked("own").key
+    ours = CompiledLaw(m.with_global, np.zeros(0)).checked("ours").key
+    assert _loop_versions(own)[0] is _FUNCTIONS[own].step  # keeps error_model="python"
+    assert _loop_versions(ours)[0] is not _FUNCTIONS[ours].step

@@ -122,14 +122,19 @@ def _loop_versions(key: str) -> tuple[Any, Any]:
     """The ``step`` and ``applied`` that the loop compiled for ``key`` calls.
 
     A user's law is inlined when it allocates nothing (inlining saves passing its
-    arrays at every call, about 4 % of a 1 ms-sample run); one that allocates is
+    arrays at every call, about 4 % of a 1 ms-sample run) and is compiled with this
+    package's options (:func:`law_step`; a law compiled with others, say numba's
+    default ``error_model="python"`` or ``fastmath``, keeps them); otherwise it is
     called as it is compiled. Decided only when a loop is compiled for the law (a
     cached loop does not ask), at the cost of compiling its functions once more. The
     built-in laws are inlined functions already.
     """
     law = _FUNCTIONS[key]
     pair = ((law.step, STEP_SIGNATURE), (law.applied, APPLIED_SIGNATURE))
-    if law.checked and all(_inlinable(fn, sig) for fn, sig in pair):
+    if law.checked and all(
+        fn.targetoptions == nothing_applied.targetoptions and _inlinable(fn, sig)
+        for fn, sig in pair
+    ):
         return tuple(compiled(inline="always")(fn.py_func) for fn, _ in pair)
     return law.step, law.applied
 
