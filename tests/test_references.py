@@ -131,3 +131,41 @@ def test_a_reference_that_overflows_in_a_batch_is_refused_naming_it() -> None:
         ScenarioError, match=r"^reference\.pitch: the reference .* overflow at t = 0 "
     ):
         simulate_many([good, bad], workers=2)
+
+
+def test_a_run_that_stops_early_still_refuses_a_reference_that_overflows_later() -> None:
+    """The loop evaluates the references as it goes: a run that diverges at its first
+    step still refuses a yaw sawtooth whose phase overflows at t = 0.9 s, as when the
+    references were all computed first."""
+    from heli2dof import ScenarioError, parse_scenario, simulate, simulate_many
+
+    data = {
+        "duration_s": 2.0,
+        "plant": {"mass_kg": 1.7e308, "l_cm_m": 2.0},  # the first RK4 step gives NaN
+        "controller": {"pitch": "open_loop", "yaw": "open_loop"},
+    }
+    assert simulate(parse_scenario(data)).t.size == 1  # diverged at once
+    late = parse_scenario({**data, "reference": {"yaw": {"shape": "sawtooth", "period_s": 1e-308}}})
+    message = r"^reference\.yaw: the reference .* overflow at t = 0\.9 s"
+    for run in (simulate, lambda s: simulate_many([s, s], workers=2)):
+        with pytest.raises(ScenarioError, match=message):
+            run(late)
+
+
+def test_a_loop_moved_to_a_later_sample_makes_the_references_before_it() -> None:
+    from heli2dof import parse_scenario
+    from heli2dof.engine.loop import ClosedLoop
+
+    spec = {"shape": "sine", "period_s": 1.7, "prefilter_rad_s": 3.0}
+    scenario = parse_scenario(
+        {"duration_s": 2.0, "sample_time_s": 0.01, "reference": {"pitch": spec}}
+    )
+    loop = ClosedLoop(scenario)
+    loop.k = 150
+    expected = reference_samples(scenario.reference_pitch, 150, scenario.sample_time_s)
+    assert np.array_equal(loop.result().references[:, 0], expected)
+    loop.k = scenario.n_samples + 50  # beyond the end: the rows there are, none past them
+    assert np.array_equal(
+        loop.result().references[:, 0],
+        reference_samples(scenario.reference_pitch, scenario.n_samples, scenario.sample_time_s),
+    )

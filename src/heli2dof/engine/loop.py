@@ -30,9 +30,13 @@ from heli2dof.controllers.interface import (
 from heli2dof.controllers.pair import ControllerPair, pair_signal_names
 from heli2dof.engine.kernel import hold_sample, measure_into, run_samples
 from heli2dof.engine.result import SimulationResult
-from heli2dof.engine.simulate import allocate_outputs, kernel_inputs, reference_overflow
+from heli2dof.engine.simulate import (
+    allocate_outputs,
+    kernel_inputs,
+    make_references,
+    reference_overflow,
+)
 from heli2dof.params import V_PITCH_MAX, V_YAW_MAX
-from heli2dof.references import reference_rows
 from heli2dof.scenario import Scenario
 
 
@@ -291,22 +295,28 @@ class ClosedLoop:
             self._run_python(k_end)
             return self.diverged_step >= 0
         inp = self.inputs
-        if self.k > self._refs_made:  # started later: the rows before are made first
-            k_bad, axis = reference_rows(self._refs_made, self.k, inp.ts, inp.ref_cfg, inp.refs)
-            if axis >= 0:
-                raise reference_overflow(self.scenario, axis, k_bad)
+        self._make_references(self.k)  # started later: the rows before first
         self.k, self.diverged_step, bad, bad_reference = run_samples(
             self.k, k_end, self.x, *inp[1:], *self.outputs
         )
         self._refs_made = max(self._refs_made, self.k)
         if bad_reference >= 0:
             raise reference_overflow(self.scenario, bad_reference, self.k)
+        if self.diverged_step >= 0 or bad >= 0:  # stopped early: the rest are checked too
+            self._make_references(n)
         if bad >= 0:
             raise ControllerError(
                 f"controller {controller_label(self.scenario)}: step at t = "
                 f"{bad * inp.ts:.6g} s returned non-finite voltages"
             )
         return self.diverged_step >= 0
+
+    def _make_references(self, k_end: int) -> None:
+        """Make the compiled loop's reference rows up to ``k_end`` that it has not made."""
+        if k_end > self._refs_made:
+            inp = self.inputs
+            make_references(self.scenario, inp.ref_cfg, inp.refs, self._refs_made, k_end)
+            self._refs_made = k_end
 
     def _run_python(self, k_end: int) -> None:
         inp, sample, y, vmax = self.inputs, self._sample, self._y, self._vmax
@@ -331,6 +341,7 @@ class ClosedLoop:
         if self._sample is not None:
             signals = self._sample.signals(self.k)
         else:
+            self._make_references(self.k)  # rows before a ``k`` set by hand
             table = self.inputs.signals[: self.k]
             signals = {n: table[:, j] for j, n in enumerate(self._signal_names)}
         return SimulationResult.from_kernel(

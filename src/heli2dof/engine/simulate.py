@@ -13,7 +13,7 @@ from heli2dof.actuator import actuator_arrays
 from heli2dof.controllers.compiled import CompiledLaw
 from heli2dof.controllers.pair import ControllerPair
 from heli2dof.engine.result import SimulationResult
-from heli2dof.references import reference_arrays
+from heli2dof.references import reference_arrays, reference_rows
 from heli2dof.scenario import ControllerSpec, Scenario, ScenarioError
 from heli2dof.sensors import sensor_arrays
 
@@ -70,6 +70,22 @@ def reference_overflow(scenario: Scenario, axis: int, k: int) -> ScenarioError:
         f"t = {k * scenario.sample_time_s:g} s (amplitude_deg, period_s or prefilter_rad_s "
         "too extreme)"
     )
+
+
+def make_references(
+    scenario: Scenario, ref_cfg: np.ndarray, refs: np.ndarray, k0: int, k1: int
+) -> None:
+    """Make rows ``k0 .. k1-1`` of a compiled loop's references
+    (:func:`~heli2dof.references.reference_rows`), or raise :func:`reference_overflow`.
+
+    For the rows that a run did not reach: a loop started later, and a run that
+    stopped early, which still refuses a reference that overflows after it stopped
+    (as when the references were all computed first).
+    """
+    k1 = min(k1, refs.shape[0])  # the compiled rows are not bounds-checked
+    k_bad, axis = reference_rows(k0, k1, scenario.sample_time_s, ref_cfg, refs)
+    if axis >= 0:
+        raise reference_overflow(scenario, axis, k_bad)
 
 
 def plant_inputs(

@@ -30,6 +30,7 @@ from heli2dof.engine.simulate import (
     KernelInputs,
     allocate_outputs,
     kernel_inputs,
+    make_references,
     reference_overflow,
     require_scenario,
     simulate,
@@ -243,7 +244,7 @@ class Batch:
             }
             groups: dict[tuple, list[int]] = {}
             for i, inp in inputs.items():
-                shape = (inp.law, inp.refs.shape[0], inp.params.size, inp.state.size)
+                shape = (inp.law, *inp.signals.shape, inp.params.size, inp.state.size)
                 groups.setdefault(shape, []).append(i)
             self._groups = [
                 _Group(
@@ -282,11 +283,13 @@ class Batch:
     def results(self) -> list[SimulationResult | ControllerError]:
         """Each scenario's result (or its controller's error), in order, after :meth:`run`."""
         for group in self._groups:
-            for i, refs, outputs, signals, status in group.results():
+            for i, (refs, ref_cfg), outputs, signals, status in group.results():
                 s = self.scenarios[i]
                 n_rows, div_step, bad, bad_reference = status
                 if bad_reference >= 0:
                     raise reference_overflow(s, bad_reference, n_rows)
+                if div_step >= 0 or bad >= 0:  # stopped early: the rest are checked too
+                    make_references(s, ref_cfg, refs, n_rows, s.n_samples)
                 if bad >= 0:
                     self._failed(
                         i,
@@ -314,8 +317,8 @@ class _Group:
     ) -> None:
         self.runs, self.names = runs, names
         self.args: list[np.ndarray] | None = _stack_inputs(inputs)
-        self.refs = self.args[_REFS]  # the loop fills each run's rows of these two
-        self.signals = self.args[_SIGNALS]
+        self.refs, self.ref_cfg = self.args[_REFS], self.args[_REF_CFG]  # the loop fills refs
+        self.signals = self.args[_SIGNALS]  # and the signals
         n_max = int(self.args[0].max())
         self.outputs = allocate_outputs(n_max, (len(inputs),))
         self.status = np.zeros((len(inputs), 4), dtype=np.int64)
@@ -327,9 +330,9 @@ class _Group:
             run_batch(*self.args, *self.outputs, self.status)
         self.args = None
 
-    def results(self) -> Iterator[tuple[int, np.ndarray, tuple[np.ndarray, ...], Any, tuple]]:
-        """``(scenario index, references, outputs, signals(n_rows), (n_rows, diverged_step,
-        bad_sample, bad_reference))`` of each run."""
+    def results(self) -> Iterator[tuple[int, tuple, tuple[np.ndarray, ...], Any, tuple]]:
+        """``(scenario index, (references, their config), outputs, signals(n_rows), (n_rows,
+        diverged_step, bad_sample, bad_reference))`` of each run."""
         for b, i in enumerate(self.runs):
             outputs = tuple(o[b] for o in self.outputs)
             table, names = self.signals[b], self.names[b]
@@ -337,12 +340,15 @@ class _Group:
             def signals(n: int, table=table, names=names) -> dict[str, np.ndarray]:
                 return {name: table[:n, j] for j, name in enumerate(names)}
 
-            yield i, self.refs[b], outputs, signals, tuple(int(v) for v in self.status[b])
+            refs = (self.refs[b], self.ref_cfg[b])
+            yield i, refs, outputs, signals, tuple(int(v) for v in self.status[b])
 
 
-_REFS, _SIGNALS = (3 + KernelInputs._fields.index(name) for name in ("refs", "signals"))
-"""Indices of the stacked references and signals among :func:`run_batch`'s arguments
-(after the lengths)."""
+_REFS, _REF_CFG, _SIGNALS = (
+    3 + KernelInputs._fields.index(name) for name in ("refs", "ref_cfg", "signals")
+)
+"""Indices of the stacked references, their config and the signals among
+:func:`run_batch`'s arguments (after the lengths)."""
 
 
 def _compiled_law(scenario: Scenario) -> CompiledLaw | None:
