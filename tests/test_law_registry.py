@@ -277,3 +277,45 @@ def test_a_law_with_its_own_numba_options_is_called_not_inlined(tmp_path) -> Non
     ours = CompiledLaw(m.with_global, np.zeros(0)).checked("ours").key
     assert _loop_versions(own)[0] is _FUNCTIONS[own].step  # keeps error_model="python"
     assert _loop_versions(ours)[0] is not _FUNCTIONS[ours].step
+
+
+SIGNALS = """
+import numpy as np
+from heli2dof.controllers.compiled import CompiledLaw, law_step
+
+
+@law_step
+def step(t_s, y, ref, params, state, signals):
+    for j in range(signals.size):
+        signals[j] = (j + 1) * y[0]
+    return 20.0 * (ref[0, 0] - y[0]) + 6.0, 0.0
+
+
+class Law:
+    def __init__(self, n=1):
+        self.names = tuple(f"s{j}" for j in range(n))
+
+    def reset(self, context):
+        pass
+
+    def compiled_law(self):
+        return CompiledLaw(step, np.zeros(0), signal_names=self.names)
+"""
+
+
+def test_runs_of_one_law_with_different_signals_are_batched_apart(tmp_path) -> None:
+    """Found in review: runs of one law key were batched together whatever their signals."""
+    (tmp_path / "signals.py").write_text(SIGNALS, encoding="utf-8")
+    scenarios = [
+        parse_scenario(
+            {**SCENARIO, "controller": {"class": "signals.py:Law", "options": {"n": n}}},
+            folder=tmp_path,
+        )
+        for n in (1, 2)
+    ]
+    alone_runs = [simulate(s) for s in scenarios]
+    for alone, many in zip(alone_runs, simulate_many(scenarios, workers=2), strict=True):
+        assert alone.signals.keys() == many.signals.keys()
+        for name in alone.signals:
+            assert np.array_equal(alone.signals[name], many.signals[name])
+    assert np.array_equal(many.signals["s1"], 2.0 * many.x[:, 0])
