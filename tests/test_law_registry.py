@@ -319,3 +319,18 @@ def test_runs_of_one_law_with_different_signals_are_batched_apart(tmp_path) -> N
         for name in alone.signals:
             assert np.array_equal(alone.signals[name], many.signals[name])
     assert np.array_equal(many.signals["s1"], 2.0 * many.x[:, 0])
+
+
+def test_values_a_law_reads_are_hashed_by_content_where_they_can_be() -> None:
+    """Hashed by id, a value gives a key per process (a loop compiled in every process)."""
+    import enum
+
+    import numba
+
+    from heli2dof.controllers.digest import _value
+
+    content = (1.5, "a", (1, 2.0), np.arange(3.0), np.float64, np.dtype("f8"),
+               numba.types.float64, enum.IntEnum("E", "A B").A, np)  # fmt: skip
+    assert not any(_value(v, None, set()).startswith("id:") for v in content)
+    assert _value(np.arange(3.0), None, set()) != _value(np.arange(4.0), None, set())
+    assert _value(object(), None, set()).startswith("id:")

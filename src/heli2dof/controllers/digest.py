@@ -12,9 +12,9 @@ hashes all of these, and the bytes of the files that define them:
   source and the same one loaded from a ``.pyc`` marshal differently.)
 
 A value it cannot hash by content gets hashed by its id. Content here means numbers,
-strings, tuples of them, numpy arrays, modules (by name) and functions (by their own
-digest). With an id the key belongs to one process: the law's loop is compiled anew in
-each process instead of loaded.
+strings, tuples of them, numpy arrays, dtypes and numba types, modules and classes (by
+name) and functions (by their own digest). With an id the key belongs to one process:
+the law's loop is compiled anew in each process instead of loaded.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numba.core import types as numba_types
 
 _SCALARS = (bool, int, float, complex, str, bytes, type(None), np.generic)
 
@@ -104,6 +105,10 @@ def _value(value: Any, digest: Any, seen: set[int]) -> str:
         return f"array:{value.dtype.str}:{value.shape}:{data}"
     if isinstance(value, types.ModuleType):
         return f"module:{value.__name__}"
+    if isinstance(value, type):  # a class, an enum, a namedtuple type
+        return f"type:{value.__module__}.{value.__qualname__}"
+    if isinstance(value, np.dtype | numba_types.Type):  # printed as numba compiles them
+        return f"{type(value).__name__}:{value}"
     if isinstance(getattr(value, "py_func", value), types.FunctionType):
         return "function:" + _function(value, digest, seen)
     return f"id:{id(value)}"
