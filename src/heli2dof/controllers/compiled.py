@@ -41,7 +41,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
-from numba import njit, types
+from numba import types
 from numba.core.errors import NumbaError
 from numba.extending import overload, typeof_impl
 
@@ -111,7 +111,7 @@ def _inlinable(fn: Any, signature: Any) -> bool:
     """Whether a law's function also compiles without numba's reference counting, as
     the loop is compiled (it allocates no arrays), so that the loop can inline it."""
     try:
-        njit(_nrt=False, error_model="numpy")(fn.py_func).compile(signature.args)
+        compiled(_nrt=False, cache=False)(fn.py_func).compile(signature.args)
     except NumbaError:
         return False
     return True
